@@ -1,0 +1,213 @@
+"""The versioned observation spec and the one encoder the simulator and the flight runtime share.
+
+Default layout ``eomarl-v1`` (K = 4 gives 22 float32 features per satellite):
+
+======================  ==========================================================  ========
+field                   meaning                                                     range
+======================  ==========================================================  ========
+battery_fraction        stored energy / capacity                                    [0, 1]
+storage_fraction        data on board / capacity                                    [0, 1]
+wheel_speed_fraction_i  Omega_i / Omega_max for wheels x, y, z                      [-1, 1]
+target_k_priority       priority of the k-th upcoming opportunity (0: empty slot)   [0, 1]
+target_k_open           (window open - t) / time_scale (empty slot: 2)              [-1, 2]
+target_k_close          (window close - t) / time_scale (empty slot: 2)             [-1, 2]
+station_open            (next ground-station window open - t) / time_scale          [-1, 2]
+station_close           (its close - t) / time_scale                                [-1, 2]
+eclipse_start           (next/current eclipse start - t) / time_scale               [-1, 2]
+eclipse_end             (its end - t) / time_scale                                  [-1, 2]
+time_fraction           t / mission duration                                        [0, 1]
+======================  ==========================================================  ========
+
+``paper18`` reproduces the 18-feature layout of the paper's code (storage first, no window
+close times for targets, time_scale 5700 s): see ``../shared/design/paper-settings.md``.
+The global state for centralised critics is the concatenation of the N local observations.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from interfaces.actions import DEFAULT_K, Action, action_count
+from interfaces.errors import SpecError
+from interfaces.telemetry import SatelliteTelemetry
+
+TIME_LOW, TIME_HIGH = -1.0, 2.0
+"""Normalised time features are clipped to this range; a missing window encodes as TIME_HIGH."""
+
+
+@dataclass(frozen=True)
+class ObservationSpec:
+    """A named, versioned list of observation features with a stable content hash."""
+
+    name: str
+    version: int
+    k: int
+    time_scale_s: float
+    fields: tuple[str, ...]
+    description: str = ""
+    _index: dict[str, int] = field(default=None, init=False, repr=False, compare=False)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.k < 1:
+            raise SpecError(f"observation spec {self.name!r}: K must be >= 1, got {self.k}")
+        if self.time_scale_s <= 0:
+            raise SpecError(f"observation spec {self.name!r}: time_scale_s must be > 0")
+        unknown = [f for f in self.fields if _base_name(f, self.k) is None]
+        if unknown:
+            raise SpecError(f"observation spec {self.name!r}: unknown fields {unknown}")
+        object.__setattr__(self, "_index", {f: i for i, f in enumerate(self.fields)})
+
+    @property
+    def obs_dim(self) -> int:
+        """Length of one satellite's observation vector."""
+        return len(self.fields)
+
+    @property
+    def n_actions(self) -> int:
+        """Size of the discrete action space (K + 3)."""
+        return action_count(self.k)
+
+    def index(self, name: str) -> int:
+        """Position of feature ``name`` in the vector; SpecError if the spec lacks it."""
+        try:
+            return self._index[name]
+        except KeyError:
+            raise SpecError(f"observation spec {self.name!r} has no field {name!r}") from None
+
+    def to_dict(self) -> dict:
+        """Canonical, JSON-serialisable content (what the hash covers)."""
+        return {
+            "name": self.name,
+            "version": self.version,
+            "k": self.k,
+            "time_scale_s": self.time_scale_s,
+            "fields": list(self.fields),
+        }
+
+    @property
+    def hash(self) -> str:
+        """sha256 of the canonical JSON: changes whenever the layout or normalisation does."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":")).encode()
+        return hashlib.sha256(blob).hexdigest()
+
+
+def _target_fields(k: int, parts: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(f"target_{i}_{p}" for i in range(k) for p in parts)
+
+
+_WHEELS = ("wheel_speed_fraction_x", "wheel_speed_fraction_y", "wheel_speed_fraction_z")
+_SCALAR_FIELDS = {
+    "battery_fraction", "storage_fraction", *_WHEELS, "station_open", "station_close",
+    "eclipse_start", "eclipse_end", "time_fraction",
+}
+
+
+def _base_name(name: str, k: int) -> str | None:
+    if name in _SCALAR_FIELDS:
+        return name
+    parts = name.split("_")
+    if len(parts) == 3 and parts[0] == "target" and parts[1].isdigit() and int(parts[1]) < k:
+        if parts[2] in ("priority", "open", "close"):
+            return name
+    return None
+
+
+def default_spec(k: int = DEFAULT_K) -> ObservationSpec:
+    """The eomarl-v1 layout for ``k`` opportunity slots (paper Sec. II plus window close times)."""
+    return ObservationSpec(
+        name="eomarl-v1" if k == DEFAULT_K else f"eomarl-v1-k{k}",
+        version=1,
+        k=k,
+        time_scale_s=5700.0,
+        fields=("battery_fraction", "storage_fraction", *_WHEELS,
+                *_target_fields(k, ("priority", "open", "close")),
+                "station_open", "station_close", "eclipse_start", "eclipse_end", "time_fraction"),
+        description="Paper Sec. II observation with target window close times added.",
+    )
+
+
+PAPER18_SPEC = ObservationSpec(
+    name="paper18",
+    version=1,
+    k=DEFAULT_K,
+    time_scale_s=5700.0,
+    fields=("storage_fraction", "battery_fraction", *_WHEELS, "eclipse_start", "eclipse_end",
+            *_target_fields(DEFAULT_K, ("priority", "open")), "station_open", "station_close", "time_fraction"),
+    description="Exact 18-feature layout of the paper's training code.",
+)
+DEFAULT_SPEC = default_spec(DEFAULT_K)
+
+
+def get_spec(name: str, k: int = DEFAULT_K) -> ObservationSpec:
+    """Look up a spec by name: ``eomarl-v1`` (alias ``default``) or ``paper18``."""
+    if name in ("default", "eomarl-v1") or name.startswith("eomarl-v1-k"):
+        return default_spec(k)
+    if name == "paper18":
+        if k != DEFAULT_K:
+            raise SpecError(f"the paper18 layout has K=4 target slots, not {k}")
+        return PAPER18_SPEC
+    raise SpecError(f"unknown observation spec {name!r}; known: eomarl-v1, paper18")
+
+
+def _time_feature(when: np.ndarray, now: np.ndarray, scale: float) -> np.ndarray:
+    rel = (np.asarray(when, dtype=np.float64) - now) / scale
+    return np.clip(np.nan_to_num(rel, nan=TIME_HIGH, posinf=TIME_HIGH, neginf=TIME_LOW), TIME_LOW, TIME_HIGH)
+
+
+def encode(tel: SatelliteTelemetry, spec: ObservationSpec = DEFAULT_SPEC) -> np.ndarray:
+    """Turn raw telemetry (batch shape S) into normalised float32 observations of shape S+(obs_dim,).
+
+    This is the only observation encoder: the simulator and the flight runtime both call it.
+    """
+    if tel.k != spec.k:
+        raise SpecError(f"telemetry carries {tel.k} opportunity slots, spec {spec.name!r} expects {spec.k}")
+    now = np.asarray(tel.mission_time_s, dtype=np.float64)
+    scale = spec.time_scale_s
+    valid = tel.target_valid
+    wheel = np.asarray(tel.wheel_speed_rad_s) / np.asarray(tel.wheel_speed_limit_rad_s)[..., None]
+    columns: dict[str, np.ndarray] = {
+        "battery_fraction": np.asarray(tel.battery_charge_j) / np.asarray(tel.battery_capacity_j),
+        "storage_fraction": np.asarray(tel.storage_bits) / np.asarray(tel.storage_capacity_bits),
+        "wheel_speed_fraction_x": wheel[..., 0],
+        "wheel_speed_fraction_y": wheel[..., 1],
+        "wheel_speed_fraction_z": wheel[..., 2],
+        "station_open": _time_feature(tel.station_open_s, now, scale),
+        "station_close": _time_feature(tel.station_close_s, now, scale),
+        "eclipse_start": _time_feature(tel.eclipse_start_s, now, scale),
+        "eclipse_end": _time_feature(tel.eclipse_end_s, now, scale),
+        "time_fraction": now / np.asarray(tel.mission_duration_s),
+    }
+    prio = np.where(valid, tel.target_priority, 0.0)
+    t_open = np.where(valid, _time_feature(tel.target_open_s, now[..., None], scale), TIME_HIGH)
+    t_close = np.where(valid, _time_feature(tel.target_close_s, now[..., None], scale), TIME_HIGH)
+    for i in range(spec.k):
+        columns[f"target_{i}_priority"] = prio[..., i]
+        columns[f"target_{i}_open"] = t_open[..., i]
+        columns[f"target_{i}_close"] = t_close[..., i]
+    out = np.stack([np.broadcast_to(columns[f], now.shape) for f in spec.fields], axis=-1)
+    return out.astype(np.float32, copy=False)
+
+
+def action_mask(tel: SatelliteTelemetry) -> np.ndarray:
+    """Valid actions, S+(K+3,) bool: capture only a listed opportunity, downlink only in access.
+
+    Desaturate and charge are always allowed.
+    """
+    now = np.asarray(tel.mission_time_s)
+    in_access = (np.asarray(tel.station_open_s) <= now) & (now < np.asarray(tel.station_close_s))
+    always = np.ones_like(in_access, dtype=bool)
+    extra = [None] * len(Action)
+    extra[Action.DOWNLINK] = in_access
+    extra[Action.DESATURATE] = always
+    extra[Action.CHARGE] = always
+    return np.concatenate([tel.target_valid, np.stack(extra, axis=-1)], axis=-1)
+
+
+def global_state(obs: np.ndarray) -> np.ndarray:
+    """Centralised-critic state from local observations (..., N, obs_dim) -> (..., N * obs_dim)."""
+    obs = np.asarray(obs)
+    return obs.reshape(*obs.shape[:-2], obs.shape[-2] * obs.shape[-1])
