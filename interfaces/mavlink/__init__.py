@@ -1,0 +1,1 @@
+"""eomarl MAVLink 2 dialect, signing and codec (docstring expanded below)."""
