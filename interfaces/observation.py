@@ -153,6 +153,25 @@ def get_spec(name: str, k: int = DEFAULT_K) -> ObservationSpec:
     raise SpecError(f"unknown observation spec {name!r}; known: eomarl-v1, paper18")
 
 
+def field_bounds(spec: ObservationSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bound of every feature (float32 arrays): :func:`encode` clips to them.
+
+    Fractions lie in [0, 1]; wheel-speed fractions in [-1.5, 1.5] (|x| >= 1 is a failure, so
+    values beyond 1 appear only on the failing step); times in [TIME_LOW, TIME_HIGH].
+    """
+    low, high = [], []
+    for f in spec.fields:
+        if f.startswith("wheel_speed_fraction"):
+            lo, hi = -1.5, 1.5
+        elif f.endswith(("_open", "_close", "_start", "_end")):
+            lo, hi = TIME_LOW, TIME_HIGH
+        else:
+            lo, hi = 0.0, 1.0
+        low.append(lo)
+        high.append(hi)
+    return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
+
+
 def _time_feature(when: np.ndarray, now: np.ndarray, scale: float) -> np.ndarray:
     rel = (np.asarray(when, dtype=np.float64) - now) / scale
     return np.clip(np.nan_to_num(rel, nan=TIME_HIGH, posinf=TIME_HIGH, neginf=TIME_LOW), TIME_LOW, TIME_HIGH)
@@ -189,7 +208,8 @@ def encode(tel: SatelliteTelemetry, spec: ObservationSpec = DEFAULT_SPEC) -> np.
         columns[f"target_{i}_open"] = t_open[..., i]
         columns[f"target_{i}_close"] = t_close[..., i]
     out = np.stack([np.broadcast_to(columns[f], now.shape) for f in spec.fields], axis=-1)
-    return out.astype(np.float32, copy=False)
+    low, high = field_bounds(spec)
+    return np.clip(out.astype(np.float32, copy=False), low, high)
 
 
 def action_mask(tel: SatelliteTelemetry) -> np.ndarray:

@@ -1,0 +1,213 @@
+"""Access windows (targets, ground stations) and eclipse windows, computed at reset in closed form.
+
+Visibility is a cone test on unit vectors: a ground point q (ECEF, unit) is visible when the
+sub-satellite direction p(t) satisfies p(t) . q >= cos(lambda), lambda the Earth central
+angle of the minimum elevation (Vallado Eq. 11-7).
+
+Targets/stations: instead of sampling the orbit (BSK-RL samples every 30 s and root-finds),
+candidate passes come from the exact times the satellite crosses the point's latitude
+(sin u = sin(lat) / sin i, both branches, every revolution; a point beyond the track's
+maximum latitude uses the apex). Around each crossing the ground track is modelled as a
+great circle traversed at a uniform rate; in the gnomonic parametrisation
+p(tau) = normalise(p0 + v tau), cos(psi) = (a + b tau) / sqrt(1 + w^2 tau^2) and the window
+edges solve a quadratic. Three Newton steps on the exact p(t) . q - cos(lambda) then remove the
+model error (Earth rotation curves the track). Everything is a flat array over
+(satellite-row, point, branch, revolution) candidates.
+
+Eclipses: the cylindrical-shadow function of a circular orbit is sampled on a 60 s grid and
+its sign changes bisected (a 35 min eclipse cannot hide between samples).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.ephemeris import sun_direction_eci
+from sim.orbit import OrbitParams, ecef_unit_and_rate, eci_unit
+
+_NEWTON_STEPS = 3
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Flat list of access windows: satellite row, point index, open and close times [s]."""
+
+    row: np.ndarray
+    point: np.ndarray
+    open_s: np.ndarray
+    close_s: np.ndarray
+
+
+def point_windows(
+    params: OrbitParams,
+    points_ecef: np.ndarray,
+    row_group: np.ndarray,
+    cos_lambda: float,
+    t_start_s: float,
+    t_end_s: float,
+) -> Windows:
+    """Every visibility window of every point for every satellite row within [t_start, t_end].
+
+    params: orbits of R rows (arrays shaped (R,)). points_ecef: (G, P, 3) unit vectors, point
+    set ``row_group[r]`` belongs to row r. Windows overlapping the interval are returned whole
+    (open may be < t_start).
+    """
+    lam = float(np.arccos(cos_lambda))
+    lat = np.arcsin(np.clip(points_ecef[..., 2], -1, 1))[row_group]  # (R, P)
+    lon = np.arctan2(points_ecef[..., 1], points_ecef[..., 0])[row_group]
+    si, ci = params.si[:, None], params.ci[:, None]
+    max_lat = np.arcsin(np.clip(params.si, 0, 1))[:, None]
+    reachable = np.abs(lat) <= max_lat + lam
+    x = np.sin(lat) / np.maximum(si, 1e-12)
+    apex = np.abs(x) >= 1.0
+    ua = np.where(apex, np.sign(x) * np.pi / 2, np.arcsin(np.clip(x, -1, 1)))
+    branches = np.stack([ua, np.pi - ua], axis=-1)  # (R, P, 2) argument of latitude at the crossing
+    keep = np.stack([reachable, reachable & ~apex], axis=-1)
+    # longitude of the crossing point east of the node, and the track's angle to the parallel
+    along = np.arctan2(ci[..., None] * np.sin(branches), np.cos(branches))
+    cos_heading = np.clip(np.abs(ci) / np.maximum(np.cos(lat), 1e-9), 0.0, 1.0)
+    sin_gamma = np.sqrt(1.0 - cos_heading**2)[..., None]
+    # revolutions covering [t_start - pad, t_end + pad]
+    pad = 2.0 * lam / params.ud.min() + 60.0
+    u0, ud = params.u0[:, None, None], params.ud[:, None, None]
+    k_lo = np.floor((ud * (t_start_s - pad) + u0 - branches) / (2 * np.pi)).min()
+    k_hi = np.ceil((ud * (t_end_s + pad) + u0 - branches) / (2 * np.pi)).max()
+    revs = np.arange(int(k_lo), int(k_hi) + 1)
+    t_all = (branches[..., None] - u0[..., None] + 2 * np.pi * revs) / ud[..., None]  # (R, P, 2, revs)
+    lon_sat = params.l0[:, None, None, None] + params.ld[:, None, None, None] * t_all + along[..., None]
+    dlon = np.abs((lon_sat - lon[..., None, None] + np.pi) % (2 * np.pi) - np.pi)
+    # cheap, conservative prefilter: distance along the parallel x sin(gamma) ~ distance to the track
+    arc = dlon * np.cos(lat)[..., None, None] * np.maximum(0.8 * sin_gamma[..., None] - 0.05, 0.0)
+    ok = keep[..., None] & (t_all >= t_start_s - pad) & (t_all <= t_end_s + pad) & (arc <= 1.3 * lam + 0.01)
+    r_c, p_c, b_c, k_c = np.nonzero(ok)
+    t_c = t_all[r_c, p_c, b_c, k_c]
+    q = points_ecef[row_group[r_c], p_c]
+    sub = _take(params, r_c)
+
+    # great-circle model at the crossing: cheap prefilter and quadratic window edges
+    p0, v = ecef_unit_and_rate(sub, t_c)
+    w2 = np.einsum("ij,ij->i", v, v)
+    a = np.einsum("ij,ij->i", p0, q)
+    b = np.einsum("ij,ij->i", v, q)
+    # distance of q from the great circle: |q . (p0 x v)| / w
+    d = np.abs(np.einsum("ij,ij->i", np.cross(p0, v), q)) / np.sqrt(w2)
+    near = d <= np.sin(lam * 1.15 + np.deg2rad(0.3))
+    r_c, p_c, t_c, q, a, b, w2 = r_c[near], p_c[near], t_c[near], q[near], a[near], b[near], w2[near]
+    sub = _take(params, r_c)
+    c2 = cos_lambda**2
+    qa = b * b - c2 * w2
+    qb = 2 * a * b
+    qc = a * a - c2
+    disc = qb * qb - 4 * qa * qc
+    has = (disc > 0) & (qa < 0)
+    sq = np.sqrt(np.where(has, disc, 0.0))
+    qa_safe = np.where(has, qa, -1.0)
+    tau1, tau2 = (-qb + sq) / (2 * qa_safe), (-qb - sq) / (2 * qa_safe)
+    w = np.sqrt(w2)
+    dt1, dt2 = np.arctan(w * tau1) / w, np.arctan(w * tau2) / w
+    t_open = t_c + np.minimum(dt1, dt2)
+    t_close = t_c + np.maximum(dt1, dt2)
+    # a grazing pass the model misses entirely still has no window worth imaging: drop it
+    t_open, t_close = _newton(sub, q, cos_lambda, t_open), _newton(sub, q, cos_lambda, t_close)
+    mid = 0.5 * (t_open + t_close)
+    inside = np.einsum("ij,ij->i", ecef_unit_and_rate(sub, mid)[0], q) > cos_lambda
+    good = has & inside & (t_close > t_open) & np.isfinite(t_open) & np.isfinite(t_close)
+    good &= (t_close > t_start_s) & (t_open < t_end_s)
+    r_c, p_c, t_open, t_close = r_c[good], p_c[good], t_open[good], t_close[good]
+    # the same pass found from both branches (near the apex): keep one
+    order = np.lexsort((t_open, p_c, r_c))
+    r_c, p_c, t_open, t_close = r_c[order], p_c[order], t_open[order], t_close[order]
+    dup = np.zeros(r_c.shape, dtype=bool)
+    dup[1:] = (r_c[1:] == r_c[:-1]) & (p_c[1:] == p_c[:-1]) & (t_open[1:] < t_close[:-1] + 1e-6)
+    return Windows(r_c[~dup], p_c[~dup], t_open[~dup], t_close[~dup])
+
+
+def _take(p: OrbitParams, rows: np.ndarray) -> OrbitParams:
+    return OrbitParams(**{k: np.asarray(v)[rows] for k, v in p.__dict__.items()})
+
+
+def _newton(sub: OrbitParams, q: np.ndarray, cos_lambda: float, t: np.ndarray) -> np.ndarray:
+    for _ in range(_NEWTON_STEPS):
+        r, dr = ecef_unit_and_rate(sub, t)
+        f = np.einsum("ij,ij->i", r, q) - cos_lambda
+        df = np.einsum("ij,ij->i", dr, q)
+        step = np.where(np.abs(df) > 1e-12, f / np.where(np.abs(df) > 1e-12, df, 1.0), 0.0)
+        t = t - np.clip(step, -120.0, 120.0)
+    return t
+
+
+def shadow_function(params: OrbitParams, t: np.ndarray, jd0: float) -> np.ndarray:
+    """Positive inside the Earth's cylindrical shadow: -r_hat . s_hat - sqrt(1 - (R/a)^2)."""
+    from sim.constants import R_EARTH_M
+
+    r_hat = eci_unit(params, t)
+    sun = sun_direction_eci(jd0 + t / 86400.0)
+    return -np.sum(r_hat * sun, axis=-1) - np.sqrt(1.0 - (R_EARTH_M / params.a) ** 2)
+
+
+def eclipse_windows(params: OrbitParams, jd0: float, t_start_s: float, t_end_s: float,
+                    grid_s: float = 60.0) -> Windows:
+    """Eclipse intervals of R circular orbits overlapping [t_start, t_end] (cylindrical shadow)."""
+    grid = np.arange(t_start_s - 3000.0, t_end_s + 3000.0 + grid_s, grid_s)
+    ex = params.expand(1)
+    g = shadow_function(ex, grid[None, :], jd0)  # (R, M)
+    rows, cols = np.nonzero(np.diff(np.sign(g), axis=1) != 0)
+    lo, hi = grid[cols], grid[cols + 1]
+    sub = _take(params, rows)
+    g_lo = shadow_function(sub, lo, jd0)
+    for _ in range(30):  # 60 s / 2^30: sub-microsecond edges
+        mid = 0.5 * (lo + hi)
+        g_mid = shadow_function(sub, mid, jd0)
+        same = np.sign(g_mid) == np.sign(g_lo)
+        lo, g_lo = np.where(same, mid, lo), np.where(same, g_mid, g_lo)
+        hi = np.where(same, hi, mid)
+    edge = 0.5 * (lo + hi)
+    entering = g[rows, cols] < 0
+    # pair each entry with the next exit of the same row
+    order = np.lexsort((edge, rows))
+    rows, edge, entering = rows[order], edge[order], entering[order]
+    start_idx = np.nonzero(entering[:-1] & ~entering[1:] & (rows[:-1] == rows[1:]))[0]
+    w_rows, w_start, w_end = rows[start_idx], edge[start_idx], edge[start_idx + 1]
+    keep = (w_end > t_start_s) & (w_start < t_end_s)
+    return Windows(w_rows[keep], np.zeros(keep.sum(), dtype=np.int64), w_start[keep], w_end[keep])
+
+
+def pack_windows(w: Windows, n_rows: int, sort_by: str = "close", capacity: int | None = None,
+                 merge_overlaps: bool = False):
+    """Pad a flat window list into per-row arrays sorted by ``sort_by`` time.
+
+    Returns (open (R, W), close (R, W), point (R, W) int64 with -1 padding, count (R,)).
+    Padding slots have open = close = +inf. ``merge_overlaps`` unions overlapping windows
+    of the same row (used for ground stations: access is access, whichever station).
+    """
+    row, point, t_open, t_close = w.row, w.point, w.open_s, w.close_s
+    if merge_overlaps and row.size:
+        order = np.lexsort((t_open, row))
+        row, point, t_open, t_close = row[order], point[order], t_open[order], t_close[order]
+        # running max of close within each row: offset rows so one accumulate never mixes rows
+        offset = row * 1e12
+        run_close = np.maximum.accumulate(np.minimum(t_close, 1e11) + offset) - offset
+        prev_close = np.concatenate([[-np.inf], run_close[:-1]])
+        same_row = np.concatenate([[False], row[1:] == row[:-1]])
+        new_group = ~(same_row & (t_open <= prev_close))
+        gid = np.cumsum(new_group) - 1
+        g_close = np.full(gid[-1] + 1, -np.inf)
+        np.maximum.at(g_close, gid, run_close)
+        first = np.nonzero(new_group)[0]
+        row, point, t_open, t_close = row[first], point[first], t_open[first], g_close
+    key = t_close if sort_by == "close" else t_open
+    order = np.lexsort((key, row))
+    row, point, t_open, t_close = row[order], point[order], t_open[order], t_close[order]
+    count = np.bincount(row, minlength=n_rows)
+    width = max(int(count.max()) if count.size else 0, 1)
+    if capacity is not None:
+        width = max(width, capacity)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    slot = np.arange(row.size) - start[row]
+    out_open = np.full((n_rows, width), np.inf)
+    out_close = np.full((n_rows, width), np.inf)
+    out_point = np.full((n_rows, width), -1, dtype=np.int64)
+    out_open[row, slot], out_close[row, slot], out_point[row, slot] = t_open, t_close, point
+    return out_open, out_close, out_point, count

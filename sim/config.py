@@ -1,0 +1,201 @@
+"""Validated scenario configuration: a scenario is data, not code.
+
+All quantities are SI (s, m, rad, J, W, bit) unless a field name says otherwise
+(``_deg``, ``_rpm``, ``_wh``, ``_gb``: kept where the paper quotes them so presets read like
+its tables; conversion properties give SI values). Values follow the paper's settings
+(``../shared/design/paper-settings.md``) and BSK-RL's defaults (``bsk-defaults.md``).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from interfaces.errors import EomarlError
+
+RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+WH_TO_J = 3600.0
+GB_TO_BITS = 8e9
+
+
+class ConfigError(EomarlError, ValueError):
+    """A scenario or training configuration is invalid; the message names the field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class SatelliteConfig(_Strict):
+    """Spacecraft and subsystem parameters (supplement Table 1, BSK-RL defaults)."""
+
+    battery_capacity_wh: float = Field(400.0, gt=0, description="battery capacity [Wh]")
+    initial_battery_fraction: float = Field(1.0, ge=0, le=1)
+    panel_area_m2: float = Field(1.0, gt=0)
+    panel_efficiency: float = Field(0.2, gt=0, le=1)
+    base_power_w: float = Field(10.0, ge=0, description="always-on bus load [W]")
+    wheel_power_w: float = Field(1.2, ge=0, description="3 HR16 wheels x 0.4 W idle [W]")
+    instrument_power_w: float = Field(30.0, ge=0, description="imager on, while capturing [W]")
+    transmitter_power_w: float = Field(25.0, ge=0, description="while downlinking [W]")
+    desat_power_w: float = Field(80.0, ge=0, description="thrusters while desaturating [W]")
+    storage_capacity_gb: float = Field(500.0, gt=0, description="on-board storage [GB = 8e9 bit]")
+    initial_storage_fraction: float = Field(0.0, ge=0, le=1)
+    image_size: Literal["small", "large"] = "small"
+    image_small_bits: float = Field(5e8, gt=0, description="500 Mbit/s instrument x 1 s exposure [bit]")
+    image_large_factor: float = Field(4.0, gt=0, description="a large image is this many small ones")
+    downlink_rate_bps: float = Field(4.3e6, gt=0, description="transmitter baud rate [bit/s]")
+    wheel_limit_rpm: float = Field(6000.0, gt=0, description="failure speed of any wheel [rpm]")
+    wheel_spin_inertia_kg_m2: float = Field(0.0796, gt=0, description="HR16 wheel spin inertia")
+    inertia_kg_m2: tuple[float, float, float] = (82.1, 98.4, 121.0)
+    slew_rate_rad_s: float = Field(0.0524, gt=0, description="max body rate while slewing [rad/s]")
+    slew_accel_rad_s2: float = Field(1.65e-3, gt=0, description="wheel torque 0.2 N m / 121 kg m^2 [rad/s^2]")
+    settle_time_s: float = Field(5.0, ge=0, description="attitude settling after a slew [s]")
+    imaging_pointing_tolerance_rad: float = Field(
+        4.0 * math.atan(0.1), ge=0, lt=math.pi,
+        description="image fires when the pointing error is below this (paper: MRP 0.1 = 22.8 deg)")
+    desat_torque_n_m: float = Field(0.4, gt=0, description="thruster momentum-dumping torque [N m]")
+
+    @property
+    def battery_capacity_j(self) -> float:
+        return self.battery_capacity_wh * WH_TO_J
+
+    @property
+    def storage_capacity_bits(self) -> float:
+        return self.storage_capacity_gb * GB_TO_BITS
+
+    @property
+    def image_bits(self) -> float:
+        factor = self.image_large_factor if self.image_size == "large" else 1.0
+        return self.image_small_bits * factor
+
+    @property
+    def wheel_limit_rad_s(self) -> float:
+        return self.wheel_limit_rpm * RPM_TO_RAD_S
+
+    @property
+    def panel_peak_power_w(self) -> float:
+        return self.panel_area_m2 * self.panel_efficiency * SOLAR_FLUX_W_M2
+
+
+SOLAR_FLUX_W_M2 = 1361.0  # total solar irradiance at 1 AU (Kopp & Lean 2011)
+
+
+class OrbitElements(_Strict):
+    """Circular orbit elements of one satellite at the epoch."""
+
+    altitude_m: float = Field(500e3, gt=100e3, lt=50000e3)
+    inclination_deg: float = Field(50.0, ge=0, le=180)
+    raan_deg: float = 0.0
+    arg_latitude_deg: float = Field(225.0, description="argument of latitude u = omega + true anomaly")
+
+
+class ConstellationConfig(_Strict):
+    """How satellites are placed: a cluster train, a Walker-delta pattern, or explicit elements."""
+
+    kind: Literal["single", "cluster", "walker", "explicit"] = "single"
+    num_satellites: int = Field(1, ge=1, le=64)
+    altitude_m: float = Field(500e3, gt=100e3)
+    inclination_deg: float = Field(50.0, ge=0, le=180)
+    raan_deg: float = 0.0
+    arg_latitude_deg: float = 225.0
+    cluster_spacing_deg: float = Field(1e-4, ge=0, description="along-track gap, satellite k trails by k x this")
+    walker_planes: int = Field(1, ge=1)
+    walker_phasing: int = Field(0, ge=0)
+    elements: tuple[OrbitElements, ...] = ()
+
+    @model_validator(mode="after")
+    def _check(self) -> ConstellationConfig:
+        if self.kind == "single" and self.num_satellites != 1:
+            raise ValueError("kind 'single' needs num_satellites = 1")
+        if self.kind == "walker" and self.num_satellites % self.walker_planes:
+            raise ValueError("walker: num_satellites must be a multiple of walker_planes")
+        if self.kind == "explicit" and len(self.elements) != self.num_satellites:
+            raise ValueError("explicit: give one OrbitElements per satellite")
+        return self
+
+
+class RandomizationConfig(_Strict):
+    """Per-episode randomisation switches (paper Sec. IV 'randomness')."""
+
+    attitude_disturbance: bool = False
+    disturbance_torque_std_n_m: float = Field(1e-4, ge=0)
+    wheel_speeds: bool = False
+    wheel_speed_range_rpm: float = Field(3000.0, ge=0)
+    battery: bool = False
+    battery_range: tuple[float, float] = (0.4, 0.8)
+    storage: bool = False
+    storage_range: tuple[float, float] = (0.2, 0.8)
+
+
+class ScenarioConfig(_Strict):
+    """A complete scenario: constellation, satellites, targets, stations, episode and reward."""
+
+    name: str = "custom"
+    constellation: ConstellationConfig = ConstellationConfig()
+    satellite: SatelliteConfig = SatelliteConfig()
+    satellite_overrides: tuple[dict, ...] = Field(
+        (), description="optional per-satellite field overrides (heterogeneous resources)")
+    randomization: RandomizationConfig = RandomizationConfig()
+    num_targets: int = Field(2000, ge=1, le=100000)
+    k: int = Field(4, ge=1, le=16, description="upcoming-target slots per satellite")
+    observation: Literal["eomarl-v1", "paper18"] = "eomarl-v1"
+    imaging_min_elevation_deg: float = Field(45.0, ge=0, lt=90)
+    station_min_elevation_deg: float = Field(10.0, ge=0, lt=90)
+    stations: Literal["bsk"] = "bsk"
+    episode_duration_s: float = Field(11400.0, gt=0, description="2 x 5700 s (paper's code)")
+    fixed_action_duration_s: float = Field(20.0, gt=0, description="downlink/desat/charge duration")
+    max_step_duration_s: float = Field(600.0, gt=0)
+    failure_penalty: float = -100.0
+    team_terminates_on_failure: bool = True
+    epoch_utc: str = "2024-07-01T00:00:00"
+
+    @model_validator(mode="after")
+    def _check(self) -> ScenarioConfig:
+        n = self.constellation.num_satellites
+        if self.satellite_overrides and len(self.satellite_overrides) != n:
+            raise ValueError(f"satellite_overrides must have {n} entries (one per satellite)")
+        for i, ov in enumerate(self.satellite_overrides):
+            try:
+                self.satellite.model_copy(update={}).model_validate({**self.satellite.model_dump(), **ov})
+            except ValidationError as exc:
+                raise ValueError(f"satellite_overrides[{i}]: {exc.errors()[0]['msg']} ({exc.errors()[0]['loc']})")
+        if self.observation == "paper18" and self.k != 4:
+            raise ValueError("observation 'paper18' needs k = 4")
+        return self
+
+    @property
+    def num_satellites(self) -> int:
+        return self.constellation.num_satellites
+
+    def satellites(self) -> list[SatelliteConfig]:
+        """Per-satellite configs after applying overrides."""
+        if not self.satellite_overrides:
+            return [self.satellite] * self.num_satellites
+        base = self.satellite.model_dump()
+        return [SatelliteConfig.model_validate({**base, **ov}) for ov in self.satellite_overrides]
+
+
+def validate_config(data: dict) -> ScenarioConfig:
+    """Build a :class:`ScenarioConfig` from plain data, turning pydantic errors into ConfigError."""
+    try:
+        return ScenarioConfig.model_validate(data)
+    except ValidationError as exc:
+        lines = [f"  {'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']}" for e in exc.errors()]
+        raise ConfigError("invalid scenario config:\n" + "\n".join(lines)) from None
+
+
+def load_config_file(path: str | Path) -> ScenarioConfig:
+    """Load a scenario from a TOML file (same field names as :class:`ScenarioConfig`)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"scenario file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"scenario file {path} is not valid TOML: {exc}") from None
+    data.setdefault("name", path.stem)
+    return validate_config(data)

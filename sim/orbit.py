@@ -1,0 +1,137 @@
+"""Circular orbits with J2 secular drift, vectorised over satellites.
+
+Secular J2 rates for a circular orbit (Vallado 2013, Eqs. 9-41 .. 9-43, e = 0, p = a):
+    RAAN_dot = -3/2 n J2 (R/a)^2 cos i
+    omega_dot = 3/4 n J2 (R/a)^2 (5 cos^2 i - 1)
+    M_dot = n [1 + 3/4 J2 (R/a)^2 (3 cos^2 i - 1)]
+and the argument of latitude advances at u_dot = omega_dot + M_dot.
+
+Position from (u, RAAN, i) (Vallado Eq. 2-98 with e = 0). The Earth-fixed (ECEF) direction
+uses L = RAAN - GMST in place of RAAN: a rotation about z by the sidereal angle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.constants import J2_EARTH, MU_EARTH_M3_S2, OMEGA_EARTH_RAD_S, R_EARTH_M
+
+
+def mean_motion(a_m: np.ndarray | float) -> np.ndarray:
+    """Keplerian mean motion n = sqrt(mu / a^3) [rad/s]."""
+    return np.sqrt(MU_EARTH_M3_S2 / np.asarray(a_m, dtype=np.float64) ** 3)
+
+
+def j2_rates(a_m: np.ndarray, inc_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Secular (RAAN_dot, u_dot) [rad/s] of circular orbits under J2."""
+    n = mean_motion(a_m)
+    k = J2_EARTH * (R_EARTH_M / np.asarray(a_m)) ** 2
+    c = np.cos(inc_rad)
+    raan_dot = -1.5 * n * k * c
+    omega_dot = 0.75 * n * k * (5 * c * c - 1)
+    m_dot = n * (1 + 0.75 * k * (3 * c * c - 1))
+    return raan_dot, omega_dot + m_dot
+
+
+@dataclass(frozen=True)
+class CircularOrbits:
+    """Orbit parameters of R satellites (arrays of shape (R,)), angles in rad, times in s."""
+
+    a_m: np.ndarray
+    inc_rad: np.ndarray
+    raan0_rad: np.ndarray
+    u0_rad: np.ndarray
+    theta0_rad: float  # sidereal angle at the epoch
+
+    @property
+    def raan_dot(self) -> np.ndarray:
+        return j2_rates(self.a_m, self.inc_rad)[0]
+
+    @property
+    def u_dot(self) -> np.ndarray:
+        return j2_rates(self.a_m, self.inc_rad)[1]
+
+    @property
+    def period_s(self) -> np.ndarray:
+        """Keplerian period 2 pi sqrt(a^3 / mu) [s]."""
+        return 2 * np.pi / mean_motion(self.a_m)
+
+    def take(self, rows: np.ndarray) -> CircularOrbits:
+        return CircularOrbits(self.a_m[rows], self.inc_rad[rows], self.raan0_rad[rows],
+                              self.u0_rad[rows], self.theta0_rad)
+
+    def params(self) -> OrbitParams:
+        raan_dot, u_dot = j2_rates(self.a_m, self.inc_rad)
+        return OrbitParams(
+            a=self.a_m, ci=np.cos(self.inc_rad), si=np.sin(self.inc_rad),
+            u0=self.u0_rad, ud=u_dot, raan0=self.raan0_rad, raan_d=raan_dot,
+            l0=self.raan0_rad - self.theta0_rad, ld=raan_dot - OMEGA_EARTH_RAD_S,
+        )
+
+
+@dataclass(frozen=True)
+class OrbitParams:
+    """Precomputed per-satellite constants; arrays broadcast against the time arrays given."""
+
+    a: np.ndarray
+    ci: np.ndarray
+    si: np.ndarray
+    u0: np.ndarray
+    ud: np.ndarray
+    raan0: np.ndarray
+    raan_d: np.ndarray
+    l0: np.ndarray  # RAAN - GMST at epoch (Earth-fixed node longitude)
+    ld: np.ndarray
+
+    def expand(self, ndim: int) -> OrbitParams:
+        """View with ``ndim`` trailing singleton axes so parameters broadcast over time grids."""
+        shape = (...,) + (None,) * ndim
+        return OrbitParams(**{k: np.asarray(v)[shape] for k, v in self.__dict__.items()})
+
+
+def _unit_from_angles(u, node, ci, si):
+    cu, su = np.cos(u), np.sin(u)
+    cn, sn = np.cos(node), np.sin(node)
+    return np.stack([cu * cn - su * ci * sn, cu * sn + su * ci * cn, su * si], axis=-1), (cu, su, cn, sn)
+
+
+def eci_unit(p: OrbitParams, t: np.ndarray) -> np.ndarray:
+    """Unit position vectors in ECI at times ``t`` (params broadcast against t); (..., 3)."""
+    return _unit_from_angles(p.u0 + p.ud * t, p.raan0 + p.raan_d * t, p.ci, p.si)[0]
+
+
+def eci_state(p: OrbitParams, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position [m] and velocity direction (unit) in ECI at times ``t``."""
+    u = p.u0 + p.ud * t
+    node = p.raan0 + p.raan_d * t
+    r_hat, (cu, su, cn, sn) = _unit_from_angles(u, node, p.ci, p.si)
+    v_hat = np.stack([-su * cn - cu * p.ci * sn, -su * sn + cu * p.ci * cn, cu * p.si], axis=-1)
+    return r_hat * np.asarray(p.a)[..., None], v_hat
+
+
+def ecef_unit_and_rate(p: OrbitParams, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-satellite unit vector in ECEF and its time derivative [1/s] at times ``t``."""
+    u = p.u0 + p.ud * t
+    node = p.l0 + p.ld * t
+    r, (cu, su, cn, sn) = _unit_from_angles(u, node, p.ci, p.si)
+    du = np.stack([-su * cn - cu * p.ci * sn, -su * sn + cu * p.ci * cn, cu * p.si], axis=-1)
+    dn = np.stack([-r[..., 1], r[..., 0], np.zeros_like(u)], axis=-1)
+    return r, du * np.asarray(p.ud)[..., None] + dn * np.asarray(p.ld)[..., None]
+
+
+def ecef_to_eci(vec_ecef: np.ndarray, theta_rad: np.ndarray) -> np.ndarray:
+    """Rotate Earth-fixed vectors to ECI by the sidereal angle theta (R3(-theta))."""
+    c, s = np.cos(theta_rad), np.sin(theta_rad)
+    x, y, z = vec_ecef[..., 0], vec_ecef[..., 1], vec_ecef[..., 2]
+    return np.stack([c * x - s * y, s * x + c * y, np.broadcast_to(z, np.broadcast(c, z).shape)], axis=-1)
+
+
+def central_angle_rad(a_m: float | np.ndarray, min_elevation_rad: float) -> np.ndarray:
+    """Earth central angle of the visibility cone for a minimum elevation (Vallado Eq. 11-7).
+
+    nadir angle eta = asin(R cos(el) / a); lambda = pi/2 - el - eta.
+    """
+    eta = np.arcsin(R_EARTH_M * np.cos(min_elevation_rad) / np.asarray(a_m))
+    return np.pi / 2 - min_elevation_rad - eta

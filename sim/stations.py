@@ -1,0 +1,33 @@
+"""BSK-RL's default ground-station network (bsk-defaults.md), minimum elevation 10 deg.
+
+Stations sit on the spherical Earth used for access (their altitude, at most 1.6 km, moves
+the visibility cone by well under the 30 s sampling BSK-RL itself uses).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BSK_STATIONS: tuple[tuple[str, float, float, float], ...] = (
+    # name, latitude [deg], longitude [deg], altitude [m]
+    ("Boulder", 40.009971, -105.243895, 1624.0),
+    ("Merritt", 28.3181, -80.6660, 0.9144),
+    ("Singapore", 1.3521, 103.8198, 15.0),
+    ("Weilheim", 47.8407, 11.1421, 563.0),
+    ("Santiago", -33.4489, -70.6693, 570.0),
+    ("Dongara", -29.2452, 114.9326, 34.0),
+    ("Hawaii", 19.8968, -155.5828, 9.0),
+)
+
+
+def latlon_to_unit(lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
+    """Earth-fixed unit vectors of geocentric latitude/longitude points; (..., 3)."""
+    lat, lon = np.deg2rad(lat_deg), np.deg2rad(lon_deg)
+    return np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
+
+
+def station_unit_vectors() -> np.ndarray:
+    """(7, 3) ECEF unit vectors of the default stations."""
+    lat = np.array([s[1] for s in BSK_STATIONS])
+    lon = np.array([s[2] for s in BSK_STATIONS])
+    return latlon_to_unit(lat, lon)
