@@ -243,7 +243,7 @@ Includes a pinned copy of upstream minimal.xml (HEARTBEAT) from pymavlink 2.4.50
       <field type="uint8_t" name="severity" enum="EOMARL_SEVERITY">Severity.</field>
       <field type="double" name="mission_time_s" units="s">Mission time of the event [s].</field>
       <field type="int32_t" name="arg">Event-specific argument (0 when unused).</field>
-      <field type="char[50]" name="text">Short human-readable text, UTF-8, NUL-terminated if shorter than 50 bytes.</field>
+      <field type="char[50]" name="text">Short human-readable ASCII text, NUL-terminated if shorter than 50 bytes (pymavlink decodes it as ASCII).</field>
     </message>
   </messages>
 </mavlink>

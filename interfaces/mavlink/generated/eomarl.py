@@ -2044,7 +2044,7 @@ class MAVLink(object):
         severity                  : Severity. (type:uint8_t, values:EOMARL_SEVERITY)
         mission_time_s            : Mission time of the event [s]. [s] (type:double)
         arg                       : Event-specific argument (0 when unused). (type:int32_t)
-        text                      : Short human-readable text, UTF-8, NUL-terminated if shorter than 50 bytes. (type:char)
+        text                      : Short human-readable ASCII text, NUL-terminated if shorter than 50 bytes (pymavlink decodes it as ASCII). (type:char)
 
         """
         return MAVLink_eomarl_event_message(sat_id, event_id, severity, mission_time_s, arg, text)
@@ -2059,7 +2059,7 @@ class MAVLink(object):
         severity                  : Severity. (type:uint8_t, values:EOMARL_SEVERITY)
         mission_time_s            : Mission time of the event [s]. [s] (type:double)
         arg                       : Event-specific argument (0 when unused). (type:int32_t)
-        text                      : Short human-readable text, UTF-8, NUL-terminated if shorter than 50 bytes. (type:char)
+        text                      : Short human-readable ASCII text, NUL-terminated if shorter than 50 bytes (pymavlink decodes it as ASCII). (type:char)
 
         """
         self.send(self.eomarl_event_encode(sat_id, event_id, severity, mission_time_s, arg, text), force_mavlink1=force_mavlink1)
