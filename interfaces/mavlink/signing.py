@@ -116,13 +116,14 @@ def load_key(path: Path | str) -> bytes:
     """
     path = Path(path)
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))
+        # O_NONBLOCK: a FIFO planted at the key path must not hang us (no effect on regular files)
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NONBLOCK", 0))
     except FileNotFoundError:
         raise SigningError(f"signing key file {path} does not exist") from None
     except OSError as exc:
         raise SigningError(f"cannot open signing key file {path}: {exc.strerror}") from None
-    with os.fdopen(fd, "rb") as f:
-        st = os.fstat(f.fileno())  # fstat the opened file: no race between check and read
+    try:
+        st = os.fstat(fd)  # fstat the opened file: no race between check and read
         if not stat.S_ISREG(st.st_mode):
             raise SigningError(f"signing key file {path} is not a regular file")
         mode = stat.S_IMODE(st.st_mode)
@@ -134,7 +135,11 @@ def load_key(path: Path | str) -> bytes:
             raise SigningError(
                 f"signing key file {path} is owned by uid {st.st_uid}, not by uid {os.geteuid()}"
             )
-        data = f.read(_MAX_KEY_FILE_BYTES + 1)
+        data = os.read(fd, _MAX_KEY_FILE_BYTES + 1)
+    except OSError as exc:
+        raise SigningError(f"cannot read signing key file {path}: {exc.strerror}") from None
+    finally:
+        os.close(fd)
     if len(data) > _MAX_KEY_FILE_BYTES:
         raise SigningError(f"signing key file {path} is far too large to be a key")
     return parse_key(data, source=f"signing key file {path}")

@@ -1,0 +1,480 @@
+"""MAVLink 2 signing: key files, the signing clock, and the strict endpoint's accept/reject rules."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import struct
+import time
+
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from interfaces.errors import EomarlError
+from interfaces.mavlink import codec
+from interfaces.mavlink.errors import LinkError, SigningError
+from interfaces.mavlink.generated import eomarl as mavlink
+from interfaces.mavlink.signing import (
+    MAX_TIMESTAMP,
+    SIGNING_EPOCH_UNIX_S,
+    TIMESTAMP_UNITS_PER_S,
+    FrameRejection,
+    MavLink2Endpoint,
+    SigningClock,
+    key_from_passphrase,
+    load_key,
+    make_link,
+    signature_valid,
+    udp_socket,
+    wall_timestamp,
+    write_key_file,
+)
+
+KEY = bytes(range(1, 33))
+OTHER_KEY = bytes(range(101, 133))
+
+
+def _endpoint(key: bytes = KEY, system: int = 1, link_id: int = 0, **kw) -> MavLink2Endpoint:
+    return MavLink2Endpoint(key, src_system=system, src_component=191, link_id=link_id, **kw)
+
+
+def _command(seq: int = 1) -> mavlink.MAVLink_message:
+    return codec.task_command_message(codec.TaskCommand(sat_id=0, decision_seq=seq, action=6))
+
+
+class FakeTime:
+    """A settable Unix clock [s]."""
+
+    def __init__(self, t: float = SIGNING_EPOCH_UNIX_S + 3.0e8) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _refresh_crc(frame: bytearray, crc_extra: int) -> None:
+    end = mavlink.HEADER_LEN_V2 + frame[1]
+    crc = mavlink.x25crc(bytes(frame[1:end]) + bytes([crc_extra])).crc
+    frame[end : end + 2] = struct.pack("<H", crc)
+
+
+# --------------------------------------------------------------------------- accept / reject
+
+
+def test_signed_frame_is_accepted_and_counted():
+    tx, rx = _endpoint(system=1, link_id=4), _endpoint(system=2)
+    frame = tx.pack(_command())
+    (msg,) = rx.decode(frame)
+    assert msg.get_type() == "EOMARL_TASK_COMMAND" and msg.get_signed() and msg.get_link_id() == 4
+    assert rx.counters.accepted == 1 and rx.counters.rejected == 0 and tx.counters.sent == 1
+    assert signature_valid(frame, KEY) and not signature_valid(frame, OTHER_KEY)
+
+
+def test_unsigned_frame_is_rejected():
+    plain = mavlink.MAVLink(None, 1, 191)  # no signing at all
+    rx = _endpoint(system=2)
+    assert rx.decode(_command().pack(plain)) == []
+    assert rx.counters.unsigned == 1 and rx.counters.accepted == 0
+    (rej,) = rx.rejections
+    assert rej.reason is FrameRejection.UNSIGNED and rej.msg_id == mavlink.MAVLINK_MSG_ID_EOMARL_TASK_COMMAND
+
+
+def test_mavlink1_frame_is_rejected_as_unsigned():
+    plain = mavlink.MAVLink(None, 1, 191)
+    heartbeat = mavlink.MAVLink_heartbeat_message(0, 8, 0, 0, 4, 3)
+    rx = _endpoint(system=2)
+    assert rx.decode(heartbeat.pack(plain, force_mavlink1=True)) == []
+    assert rx.counters.unsigned == 1
+
+
+def test_wrong_key_is_rejected_as_bad_signature():
+    rx = _endpoint(system=2)
+    assert rx.decode(_endpoint(OTHER_KEY).pack(_command())) == []
+    assert rx.counters.bad_signature == 1
+
+
+def test_replayed_frame_is_rejected():
+    tx, rx = _endpoint(), _endpoint(system=2)
+    frame = tx.pack(_command())
+    assert len(rx.decode(frame)) == 1
+    assert rx.decode(frame) == []
+    assert rx.counters.replay == 1 and rx.counters.accepted == 1
+    assert len(rx.decode(tx.pack(_command(2)))) == 1  # the live stream continues
+
+
+def test_tampered_payload_with_fixed_crc_is_rejected_as_bad_signature():
+    tx, rx = _endpoint(), _endpoint(system=2)
+    msg = _command()
+    frame = bytearray(tx.pack(msg))
+    frame[mavlink.HEADER_LEN_V2 + 4] ^= 0x01  # flip a bit of decision_seq
+    _refresh_crc(frame, msg.crc_extra)
+    assert rx.decode(bytes(frame)) == []
+    assert rx.counters.bad_signature == 1
+
+
+def test_tampered_payload_without_crc_fix_is_malformed():
+    tx, rx = _endpoint(), _endpoint(system=2)
+    frame = bytearray(tx.pack(_command()))
+    frame[mavlink.HEADER_LEN_V2] ^= 0x01
+    assert rx.decode(bytes(frame)) == []
+    assert rx.counters.malformed == 1 and "CRC" in rx.rejections[-1].detail
+
+
+def test_unknown_message_id_is_rejected():
+    frame = bytearray(_endpoint().pack(_command()))
+    frame[7:10] = (61599).to_bytes(3, "little")
+    rx = _endpoint(system=2)
+    assert rx.decode(bytes(frame)) == []
+    assert rx.counters.unknown_id == 1 and rx.rejections[-1].msg_id == 61599
+
+
+def test_truncated_datagram_is_malformed_but_a_stream_waits_for_more():
+    frame = _endpoint().pack(_command())
+    rx = _endpoint(system=2)
+    assert rx.decode(frame[:-5]) == [] and rx.counters.malformed == 1
+    assert len(rx.decode(_endpoint(link_id=9).pack(_command()))) == 1  # parser was reset
+    stream_rx = _endpoint(system=3)
+    assert stream_rx.decode(frame[:20], datagram=False) == []
+    assert len(stream_rx.decode(frame[20:], datagram=False)) == 1
+    assert stream_rx.counters.rejected == 0
+
+
+def test_several_frames_in_one_datagram():
+    tx, rx = _endpoint(), _endpoint(system=2)
+    data = b"".join(tx.pack(_command(i)) for i in range(5))
+    assert [m.decision_seq for m in rx.decode(data)] == list(range(5))
+
+
+def test_garbage_between_frames_is_counted_not_raised():
+    tx, rx = _endpoint(), _endpoint(system=2)
+    data = tx.pack(_command(1)) + b"\x00\x01garbage" + tx.pack(_command(2))
+    assert [m.decision_seq for m in rx.decode(data)] == [1, 2]
+    assert rx.counters.malformed == 1
+
+
+def test_on_reject_callback_sees_every_rejection():
+    seen = []
+    rx = _endpoint(system=2, on_reject=seen.append)
+    rx.decode(_endpoint(OTHER_KEY).pack(_command()))
+    rx.decode(b"\x01\x02\x03")
+    assert [r.reason for r in seen] == [FrameRejection.BAD_SIGNATURE, FrameRejection.MALFORMED]
+
+
+def test_forged_future_timestamp_does_not_block_the_genuine_stream():
+    """pymavlink's own check records the timestamp before verifying the signature; ours does not."""
+    future = FakeTime(time.time() + 86400.0)
+    forged = _endpoint(OTHER_KEY, system=1, link_id=0, clock=SigningClock(time_source=future))
+    rx = _endpoint(system=2)
+    assert rx.decode(forged.pack(_command())) == []
+    assert len(rx.decode(_endpoint(system=1, link_id=0).pack(_command()))) == 1
+
+
+def test_stale_new_stream_is_refused_even_before_we_ever_sent():
+    old = FakeTime(time.time() - 120.0)  # a frame recorded two minutes ago, replayed after our restart
+    recorded = _endpoint(clock=SigningClock(time_source=old)).pack(_command())
+    rx = _endpoint(system=2)
+    assert rx.decode(recorded) == []
+    assert rx.counters.replay == 1
+
+
+def test_no_unsigned_whitelist_is_installed():
+    rx = _endpoint(system=2)
+    assert rx.mav.signing.allow_unsigned_callback is None
+    assert rx.mav.signing.sign_outgoing
+
+
+def test_endpoint_refuses_bad_configuration(monkeypatch):
+    with pytest.raises(SigningError):
+        MavLink2Endpoint(b"short", src_system=1, src_component=1)
+    with pytest.raises(SigningError):
+        MavLink2Endpoint(bytes(32), src_system=1, src_component=1)
+    with pytest.raises(LinkError):
+        MavLink2Endpoint(KEY, src_system=0, src_component=1)
+    with pytest.raises(LinkError):
+        MavLink2Endpoint(KEY, src_system=1, src_component=1, link_id=256)
+    monkeypatch.setattr(mavlink, "MAVLINK_IGNORE_CRC", "1")
+    with pytest.raises(LinkError, match="MAV_IGNORE_CRC"):
+        MavLink2Endpoint(KEY, src_system=1, src_component=1)
+
+
+def test_pack_and_decode_errors_are_typed():
+    ep = _endpoint()
+    with pytest.raises(LinkError):
+        ep.pack("not a message")  # type: ignore[arg-type]
+    with pytest.raises(LinkError, match="cannot pack"):
+        ep.pack(mavlink.MAVLink_eomarl_command_ack_message(300, 1, 0, 0, 6))
+    with pytest.raises(LinkError):
+        ep.decode("text")  # type: ignore[arg-type]
+    with pytest.raises(LinkError, match="no socket"):
+        ep.send(_command())
+    assert issubclass(LinkError, EomarlError) and issubclass(SigningError, EomarlError)
+
+
+def test_outgoing_timestamps_increase_and_follow_the_wall_clock():
+    now = FakeTime()
+    ep = _endpoint(clock=SigningClock(time_source=now))
+    stamps = []
+    for step in (0.0, 0.0, -50.0, 10.0):  # the wall clock even steps back
+        now.t += step
+        frame = ep.pack(_command())
+        stamps.append(int.from_bytes(frame[-12:-6], "little"))
+    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+    assert stamps[0] == wall_timestamp(SIGNING_EPOCH_UNIX_S + 3.0e8)
+    assert stamps[-1] >= wall_timestamp(now.t)
+
+
+# --------------------------------------------------------------------------- UDP
+
+
+def test_udp_loopback_and_peer_learning():
+    a_sock, b_sock = udp_socket(("127.0.0.1", 0)), udp_socket(("127.0.0.1", 0))
+    try:
+        sim = _endpoint(system=1, sock=a_sock, peer=b_sock.getsockname())
+        flight = _endpoint(system=2, sock=b_sock)
+        with pytest.raises(LinkError, match="failed"):
+            flight.send(_command())  # no peer known yet, socket not connected
+        intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            intruder.sendto(_endpoint(OTHER_KEY).pack(_command()), b_sock.getsockname())
+            sim.send(_command(7))
+            got = []
+            deadline = time.monotonic() + 2.0
+            while len(got) < 1 and time.monotonic() < deadline:
+                got += flight.poll(timeout_s=0.2)
+        finally:
+            intruder.close()
+        assert [m.decision_seq for m in got] == [7]
+        assert flight.peer == a_sock.getsockname()  # learned from the authenticated datagram only
+        flight.send(codec.command_ack_message(codec.CommandAck.accept(codec.parse_task_command(got[0]))))
+        (ack,) = sim.poll(timeout_s=2.0)
+        assert ack.get_type() == "EOMARL_COMMAND_ACK"
+        assert flight.counters.bad_signature in (0, 1)  # the intruder's datagram may still be queued
+    finally:
+        a_sock.close()
+        b_sock.close()
+
+
+def test_pymavlink_mavutil_ground_client_interoperates(monkeypatch):
+    mavutil = pytest.importorskip("pymavlink.mavutil")
+    monkeypatch.setattr(mavutil, "mavlink", mavlink)  # the documented way to use our dialect
+    sock = udp_socket(("127.0.0.1", 0))
+    gcs = None
+    try:
+        flight = _endpoint(system=1, sock=sock)
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{sock.getsockname()[1]}", source_system=255)
+        gcs.setup_signing(KEY, sign_outgoing=True, allow_unsigned_callback=None, link_id=3)
+        gcs.mav.send(codec.task_command_message(codec.TaskCommand(0, 11, 4), target_system=1))
+        (cmd,) = flight.poll(timeout_s=2.0)
+        assert codec.parse_task_command(cmd) == codec.TaskCommand(0, 11, 4)
+        flight.send(codec.command_ack_message(codec.CommandAck.accept(codec.parse_task_command(cmd))))
+        ack = gcs.recv_match(type="EOMARL_COMMAND_ACK", blocking=True, timeout=2.0)
+        assert ack is not None and ack.get_signed() and ack.decision_seq == 11
+    finally:
+        if gcs is not None:
+            gcs.close()
+        sock.close()
+
+
+# --------------------------------------------------------------------------- key files
+
+
+def test_key_file_round_trip_hex_and_raw(tmp_path):
+    hex_path, raw_path = tmp_path / "k.hex", tmp_path / "k.raw"
+    key = write_key_file(hex_path)
+    assert len(key) == 32 and load_key(hex_path) == key
+    assert hex_path.read_text() == key.hex() + "\n"
+    assert os.stat(hex_path).st_mode & 0o777 == 0o600
+    write_key_file(raw_path, KEY, fmt="raw")
+    assert raw_path.read_bytes() == KEY and load_key(raw_path) == KEY
+
+
+def test_key_file_refuses_to_overwrite_unless_asked(tmp_path):
+    path = tmp_path / "k"
+    write_key_file(path, KEY)
+    with pytest.raises(SigningError, match="already exists"):
+        write_key_file(path, OTHER_KEY)
+    write_key_file(path, OTHER_KEY, overwrite=True)
+    assert load_key(path) == OTHER_KEY and os.stat(path).st_mode & 0o777 == 0o600
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k"]
+
+
+@pytest.mark.parametrize("mode", [0o644, 0o640, 0o604, 0o700, 0o660])
+def test_key_file_with_wide_permissions_is_refused(tmp_path, mode):
+    path = tmp_path / "k"
+    write_key_file(path, KEY)
+    os.chmod(path, mode)
+    with pytest.raises(SigningError, match="wider than 0600"):
+        load_key(path)
+
+
+def test_key_file_stricter_than_0600_is_fine(tmp_path):
+    path = tmp_path / "k"
+    write_key_file(path, KEY)
+    os.chmod(path, 0o400)
+    assert load_key(path) == KEY
+
+
+@pytest.mark.parametrize(
+    "content",
+    [b"", b"\x01" * 31, b"\x01" * 33, b"ab" * 31 + b"\n", b"zz" * 32, bytes(32), b"00" * 32, b"\xff" * 64],
+)
+def test_key_file_with_bad_content_is_refused(tmp_path, content):
+    path = tmp_path / "k"
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o600)
+    os.write(fd, content)
+    os.close(fd)
+    with pytest.raises(SigningError):
+        load_key(path)
+
+
+def test_missing_key_file_and_directory_are_refused(tmp_path):
+    with pytest.raises(SigningError, match="does not exist"):
+        load_key(tmp_path / "nope")
+    os.chmod(tmp_path, 0o700)
+    with pytest.raises(SigningError):
+        load_key(tmp_path)
+
+
+def test_passphrase_key_matches_mavproxy_convention():
+    import hashlib
+
+    assert key_from_passphrase("correct horse") == hashlib.sha256(b"correct horse").digest()
+    with pytest.raises(SigningError):
+        key_from_passphrase("")
+
+
+def test_make_link_loads_key_and_persists_clock(tmp_path):
+    write_key_file(tmp_path / "k", KEY)
+    link = make_link(tmp_path / "k", src_system=1, src_component=191, state_file=tmp_path / "clock.json")
+    frame = link.pack(_command())
+    assert signature_valid(frame, KEY)
+    assert json.loads((tmp_path / "clock.json").read_text())["reserved_timestamp_10us"] > int.from_bytes(
+        frame[-12:-6], "little"
+    )
+    os.chmod(tmp_path / "k", 0o644)
+    with pytest.raises(SigningError):
+        make_link(tmp_path / "k", src_system=1, src_component=191)
+
+
+# --------------------------------------------------------------------------- signing clock
+
+
+def test_clock_is_monotonic_when_the_wall_clock_steps_back():
+    now = FakeTime()
+    clock = SigningClock(time_source=now)
+    a = clock.next()
+    now.t -= 3600.0
+    b = clock.next()
+    assert b == a + 1
+    now.t += 7200.0
+    assert clock.next() == wall_timestamp(now.t)
+    assert clock.next(floor=10**14) == 10**14
+
+
+def test_clock_state_survives_restart_with_clock_gone_back(tmp_path):
+    path = tmp_path / "clock.json"
+    now = FakeTime()
+    clock = SigningClock(path, reserve_s=10.0, time_source=now)
+    used = [clock.next() for _ in range(3)]
+    now.t += 5.0  # still inside the reservation: no rewrite needed
+    used.append(clock.next())
+    assert os.stat(path).st_mode & 0o777 == 0o600
+    now.t -= 1000.0  # RTC lost after a reboot
+    restarted = SigningClock(path, reserve_s=10.0, time_source=now)
+    assert restarted.next() > max(used)
+
+
+def test_clock_rewrites_reservation_only_when_reached(tmp_path):
+    path = tmp_path / "clock.json"
+    now = FakeTime()
+    clock = SigningClock(path, reserve_s=10.0, time_source=now)
+    clock.next()
+    first = clock.reserved
+    for _ in range(100):
+        clock.next()
+    assert clock.reserved == first
+    now.t += 11.0
+    clock.next()
+    assert clock.reserved > first
+    assert json.loads(path.read_text())["reserved_timestamp_10us"] == clock.reserved
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        "not json",
+        "{}",
+        '{"format": "x", "reserved_timestamp_10us": 5}',
+        "[1]",
+        '{"format": "eomarl-signing-clock", "reserved_timestamp_10us": -1}',
+    ],
+)
+def test_corrupt_clock_state_is_refused(tmp_path, content):
+    path = tmp_path / "clock.json"
+    path.write_text(content)
+    with pytest.raises(SigningError, match="malformed"):
+        SigningClock(path)
+
+
+def test_clock_refuses_to_overflow_48_bits():
+    clock = SigningClock(time_source=FakeTime())
+    with pytest.raises(SigningError, match="48-bit"):
+        clock.next(floor=MAX_TIMESTAMP)
+    with pytest.raises(SigningError):
+        SigningClock(reserve_s=0)
+
+
+def test_wall_timestamp_units():
+    assert wall_timestamp(SIGNING_EPOCH_UNIX_S) == 0
+    assert wall_timestamp(SIGNING_EPOCH_UNIX_S + 1.5) == 150_000 == 1.5 * TIMESTAMP_UNITS_PER_S
+    assert wall_timestamp(0.0) == 0
+
+
+# --------------------------------------------------------------------------- fuzzing
+
+_TX = _endpoint(system=1, link_id=2)
+_VALID_FRAMES = [_TX.pack(m) for m in (_command(5), mavlink.MAVLink_heartbeat_message(0, 8, 0, 0, 4, 3))]
+_FUZZ = settings(
+    max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
+
+
+@_FUZZ
+@given(st.binary(min_size=1, max_size=600))
+def test_fuzz_random_bytes_never_raise_and_are_counted(data):
+    rx = _endpoint(system=2)
+    assert rx.decode(data) == []
+    c = rx.counters
+    assert c.accepted == 0 and c.rejected >= 1
+    assert rx.mav.buf_len() == 0
+
+
+@_FUZZ
+@given(
+    st.sampled_from(_VALID_FRAMES),
+    st.lists(st.tuples(st.integers(0, 10_000), st.integers(1, 255)), min_size=1, max_size=4),
+    st.booleans(),
+)
+def test_fuzz_mutated_frames_are_never_accepted(frame, flips, truncate):
+    data = bytearray(frame)
+    for pos, mask in flips:
+        data[pos % len(data)] ^= mask
+    if truncate:
+        data = data[: max(1, flips[0][0] % len(data))]
+    assume(bytes(data) != frame)  # two flips of the same bits cancel out
+    rx = _endpoint(system=2)
+    assert rx.decode(bytes(data)) == []
+    assert rx.counters.rejected >= 1
+
+
+@_FUZZ
+@given(st.lists(st.one_of(st.sampled_from(_VALID_FRAMES), st.binary(max_size=40)), max_size=8))
+def test_fuzz_mixed_stream_never_raises(chunks):
+    rx = _endpoint(system=2)
+    for chunk in chunks:
+        for msg in rx.decode(chunk, datagram=False):
+            assert msg.get_signed() and msg.get_type() in ("EOMARL_TASK_COMMAND", "HEARTBEAT")
+    c = rx.counters
+    assert c.accepted <= len(chunks)
