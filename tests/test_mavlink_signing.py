@@ -228,6 +228,29 @@ def test_outgoing_timestamps_increase_and_follow_the_wall_clock():
 # --------------------------------------------------------------------------- UDP
 
 
+def test_send_many_puts_a_snapshot_in_one_datagram():
+    a_sock, b_sock = udp_socket(("127.0.0.1", 0)), udp_socket(("127.0.0.1", 0))
+    try:
+        tx = _endpoint(system=1, sock=a_sock, peer=b_sock.getsockname())
+        rx = _endpoint(system=2, sock=b_sock)
+        n = tx.send_many([_command(i) for i in range(4)])
+        data, _ = b_sock.recvfrom(65535)
+        assert len(data) == n and [m.decision_seq for m in rx.decode(data)] == [0, 1, 2, 3]
+        with pytest.raises(LinkError, match="one UDP datagram"):
+            tx.send_many([_command(i) for i in range(3000)])
+    finally:
+        a_sock.close()
+        b_sock.close()
+
+
+def test_mav_send_helpers_cannot_bypass_the_endpoint():
+    ep = _endpoint()
+    with pytest.raises(LinkError, match="not supported"):
+        ep.mav.eomarl_command_ack_send(0, 1, 0, 0, 6)
+    msg = ep.mav.eomarl_command_ack_encode(0, 1, 0, 0, 6)  # the supported way
+    assert len(_endpoint(system=2).decode(ep.pack(msg))) == 1
+
+
 def test_udp_loopback_and_peer_learning():
     a_sock, b_sock = udp_socket(("127.0.0.1", 0)), udp_socket(("127.0.0.1", 0))
     try:

@@ -49,7 +49,7 @@ import struct
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Literal
@@ -70,6 +70,7 @@ NEW_STREAM_WINDOW = 60 * TIMESTAMP_UNITS_PER_S
 SIGNATURE_BLOCK_BYTES = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 """link_id (1) + timestamp (6) + signature (6) [bytes]."""
 _MAX_KEY_FILE_BYTES = 1024
+_MAX_UDP_PAYLOAD = 65507
 _STATE_FORMAT = "eomarl-signing-clock"
 
 Address = tuple[str, int]
@@ -396,6 +397,16 @@ def _is_signed_v2(frame: bytes) -> bool:
     )
 
 
+class _NoDirectWrites:
+    """The ``file`` of the wrapped MAVLink object: its ``*_send`` helpers must not bypass the endpoint."""
+
+    def write(self, buf: bytes) -> None:
+        raise LinkError(
+            "MavLink2Endpoint.mav.*_send() is not supported: build the message with mav.*_encode() "
+            "(or interfaces.mavlink.codec) and pass it to MavLink2Endpoint.send()"
+        )
+
+
 class _StrictMAVLink(mavlink.MAVLink):
     """The generated MAVLink parser with a signature check that verifies before it records anything."""
 
@@ -474,7 +485,9 @@ class MavLink2Endpoint:
                 "MAV_IGNORE_CRC is set in the environment: refusing to run a link without CRC checks"
             )
         self._clock = clock if clock is not None else SigningClock()
-        self._mav = _StrictMAVLink(None, src_system, src_component, reference_timestamp=self._clock.peek)
+        self._mav = _StrictMAVLink(
+            _NoDirectWrites(), src_system, src_component, reference_timestamp=self._clock.peek
+        )
         self._mav.robust_parsing = True
         sig = self._mav.signing
         sig.secret_key = key
@@ -554,6 +567,19 @@ class MavLink2Endpoint:
     def send(self, msg: mavlink.MAVLink_message, addr: Address | None = None) -> int:
         """Sign ``msg`` and send it as one datagram to ``addr`` (default :attr:`peer`); return bytes sent."""
         return self.send_bytes(self.pack(msg), addr)
+
+    def send_many(self, msgs: Iterable[mavlink.MAVLink_message], addr: Address | None = None) -> int:
+        """Sign ``msgs`` and send them back to back in **one** datagram; return bytes sent.
+
+        Use it for the four parts of a telemetry snapshot: UDP then delivers all or none.
+
+        Raises:
+            LinkError: as :meth:`pack`, or the datagram would exceed 65507 bytes.
+        """
+        data = b"".join(self.pack(m) for m in msgs)
+        if len(data) > _MAX_UDP_PAYLOAD:
+            raise LinkError(f"{len(data)} bytes do not fit one UDP datagram ({_MAX_UDP_PAYLOAD} max)")
+        return self.send_bytes(data, addr)
 
     def send_bytes(self, frame: bytes, addr: Address | None = None) -> int:
         """Send already packed bytes to ``addr`` (default :attr:`peer`, else the connected address)."""
