@@ -179,6 +179,16 @@ def test_stale_new_stream_is_refused_even_before_we_ever_sent():
     assert rx.counters.replay == 1
 
 
+def test_own_frames_reflected_back_are_rejected():
+    ep = _endpoint(system=1)
+    assert ep.decode(ep.pack(_command())) == []
+    assert ep.counters.replay == 1 and "reflected" in ep.rejections[-1].detail
+    twin = _endpoint(system=1)  # same system and component id: indistinguishable from a reflection
+    assert ep.decode(twin.pack(_command())) == []
+    other_component = MavLink2Endpoint(KEY, src_system=1, src_component=5)
+    assert len(ep.decode(other_component.pack(_command()))) == 1
+
+
 def test_no_unsigned_whitelist_is_installed():
     rx = _endpoint(system=2)
     assert rx.mav.signing.allow_unsigned_callback is None

@@ -31,7 +31,9 @@ Endpoint
     frame with a far-future timestamp then blocked the genuine stream, and forged frames
     could grow the stream table without bound), and its "new stream at most a minute old"
     test compared against the local signing timestamp, which is 0 until the first frame is
-    sent (so a recorded command replayed right after a restart was accepted).
+    sent (so a recorded command replayed right after a restart was accepted). It also drops
+    frames that claim the endpoint's own system and component id: with one key shared by
+    both ends, a frame of ours reflected back would otherwise verify.
 """
 
 from __future__ import annotations
@@ -338,7 +340,8 @@ class FrameRejection(enum.Enum):
     BAD_SIGNATURE = "bad_signature"
     """Signed, but the signature does not verify with our key (wrong key, tampered frame)."""
     REPLAY = "replay"
-    """Valid signature, but the timestamp is not newer than the stream's last, or a new stream is stale."""
+    """Valid signature, but the timestamp is not newer than the stream's last, a new stream is
+    stale, or the frame claims our own system and component id (reflected back at us)."""
     MALFORMED = "malformed"
     """Not a frame: garbage prefix, bad CRC, bad flags or length, truncated frame."""
     UNKNOWN_ID = "unknown_id"
@@ -418,6 +421,8 @@ class _StrictMAVLink(mavlink.MAVLink):
         key = self.signing.secret_key
         if key is None or not signature_valid(msgbuf, key):
             return False
+        if (srcSystem, srcComponent) == (self.srcSystem, self.srcComponent):
+            return False  # our own frame reflected back at us (both ends share the key)
         link_id = msgbuf[-13]
         timestamp = int.from_bytes(msgbuf[-12:-6], "little")
         stream = (link_id, srcSystem, srcComponent)
@@ -702,6 +707,9 @@ class MavLink2Endpoint:
                     return Rejection(FrameRejection.UNSIGNED, "frame is not signed", len(frame), *ids)
                 key = self._mav.signing.secret_key
                 if key is not None and signature_valid(frame, key):
+                    if ids[1:] == (self._mav.srcSystem, self._mav.srcComponent):
+                        detail = "reflected frame: it claims our own system and component id"
+                        return Rejection(FrameRejection.REPLAY, detail, len(frame), *ids)
                     return Rejection(
                         FrameRejection.REPLAY, "signing timestamp is not fresh", len(frame), *ids
                     )
