@@ -1,0 +1,54 @@
+"""The five trainers of the paper, each one short file over :mod:`ground.algos.base`.
+
+==========  =====  ==================================================================
+name        kind   what differs
+==========  =====  ==================================================================
+``ppo``     RL     one satellite: one actor, one critic
+``cppo``    CTCE   one joint policy (N heads) and one critic on the joint observation
+``ippo``    DTDE   per-satellite actor and critic on local observations
+``mappo``   CTDE   shared actor (+ agent id) or separate actors; centralised critic
+``happo``   CTDE   separate actors updated sequentially with the M factor; central critic
+==========  =====  ==================================================================
+"""
+
+from __future__ import annotations
+
+from ground.algos.base import EnvDims, OnPolicyAlgorithm
+from ground.algos.cppo import CentralisedPPO
+from ground.algos.happo import HAPPO
+from ground.algos.ippo import IPPO
+from ground.algos.mappo import MAPPO
+from ground.algos.ppo import PPO
+from ground.config import ALGOS, TrainConfig
+from sim.config import ConfigError
+
+REGISTRY: dict[str, type[OnPolicyAlgorithm]] = {
+    "ppo": PPO,
+    "cppo": CentralisedPPO,
+    "ippo": IPPO,
+    "mappo": MAPPO,
+    "happo": HAPPO,
+}
+assert tuple(REGISTRY) == ALGOS
+
+
+def build(algo: str, dims: EnvDims, cfg: TrainConfig) -> OnPolicyAlgorithm:
+    """Construct algorithm ``algo`` (networks initialised from torch's current RNG)."""
+    try:
+        cls = REGISTRY[algo]
+    except KeyError:
+        raise ConfigError(f"unknown algorithm {algo!r}; known: {', '.join(REGISTRY)}") from None
+    return cls(dims, cfg)
+
+
+__all__ = [
+    "REGISTRY",
+    "EnvDims",
+    "OnPolicyAlgorithm",
+    "build",
+    "CentralisedPPO",
+    "HAPPO",
+    "IPPO",
+    "MAPPO",
+    "PPO",
+]

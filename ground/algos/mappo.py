@@ -1,0 +1,53 @@
+"""MAPPO (CTDE; Yu et al. 2022): decentralised actors, one centralised critic on the global state.
+
+Actors see only their satellite's observation; by default they share parameters and are
+told apart by a one-hot agent id (``share_actor = false``: one actor per satellite). The
+critic sees the global state (all N observations) and gives one team value, so every
+satellite's ratio is weighted by the same team advantage.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+
+from ground.algos.base import EnvDims, OnPolicyAlgorithm
+from ground.config import TrainConfig
+from ground.nets import Actor, Critic, SharedActor
+
+
+class MAPPO(OnPolicyAlgorithm):
+    name = "mappo"
+
+    def __init__(self, dims: EnvDims, cfg: TrainConfig) -> None:
+        super().__init__(dims, cfg, value_heads=1)
+        self.shared = cfg.share_actor
+        if self.shared:
+            self.actor = SharedActor(dims.obs_dim, dims.n, dims.n_actions, **self.net_kwargs)
+            self._actor_learners = [self.make_learner(self.actor, cfg.actor_lr)]
+        else:
+            self.actors = nn.ModuleList(
+                Actor(dims.obs_dim, dims.n_actions, **self.net_kwargs) for _ in range(dims.n)
+            )
+            self._actor_learners = [self.make_learner(a, cfg.actor_lr) for a in self.actors]
+        self.critic = Critic(dims.state_dim, **self.net_kwargs)
+        self._critic_learner = self.make_learner(self.critic, cfg.critic_lr)
+
+    def logits(self, obs: torch.Tensor, state: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        if self.shared:
+            return self.actor(obs, mask)
+        return torch.stack([actor(obs[:, i], mask[:, i]) for i, actor in enumerate(self.actors)], dim=1)
+
+    def values(self, obs: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        return self.critic(state)
+
+    def actor_learners(self):
+        return self._actor_learners
+
+    def critic_learners(self):
+        return [self._critic_learner]
+
+    def policy_modules(self):
+        if self.shared:
+            return [self.actor.for_agent(i) for i in range(self.dims.n)]
+        return list(self.actors)

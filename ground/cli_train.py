@@ -1,0 +1,173 @@
+"""``eomarl train`` and ``eomarl eval``: register them on the main CLI with :func:`register`.
+
+``python -m ground.train ...`` runs the train command alone (see :func:`main`).
+Every :class:`interfaces.errors.EomarlError` (bad config, missing/corrupt/mismatched
+checkpoint) is printed as one red line and exits with status 2: never a traceback.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+from interfaces.errors import EomarlError
+
+console = Console()
+
+
+def _friendly(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except EomarlError as exc:
+            console.print(f"[bold red]error:[/] {exc}", highlight=False)
+            raise typer.Exit(code=2) from None
+        except KeyboardInterrupt:
+            console.print("[yellow]interrupted[/]: the last checkpoint is intact; continue with --resume")
+            raise typer.Exit(code=130) from None
+
+    return wrapper
+
+
+@_friendly
+def train_command(
+    algo: str = typer.Option(None, "--algo", help="ppo | cppo | ippo | mappo | happo"),
+    scenario: str = typer.Option(None, "--scenario", help="scenario preset name or .toml file"),
+    steps: int = typer.Option(None, "--steps", help="total env steps (default: from the config)"),
+    seed: int = typer.Option(1, "--seed"),
+    num_envs: int = typer.Option(None, "--num-envs", help="parallel simulator envs"),
+    config: Path = typer.Option(None, "--config", help="TOML file of hyperparameter overrides"),
+    preset: str = typer.Option(None, "--preset", help="hyperparameter preset (e.g. 'paper')"),
+    set_: list[str] = typer.Option([], "--set", help="override one hyperparameter: key=value (repeatable)"),
+    no_share: bool = typer.Option(False, "--no-share", help="mappo: one actor per satellite"),
+    out: Path = typer.Option(None, "--out", help="run directory (default runs/<algo>-<scenario>-s<seed>)"),
+    resume: Path = typer.Option(
+        None, "--resume", help="continue this run directory from checkpoints/last.pt"
+    ),
+    force: bool = typer.Option(False, "--force", help="overwrite an existing run in --out"),
+    no_progress: bool = typer.Option(False, "--no-progress", help="no progress bar"),
+    no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="skip TensorBoard event files"),
+) -> None:
+    """Train a policy; writes config, metrics.csv, TensorBoard logs and checkpoints to the run directory."""
+    from ground import train as training
+    from ground.config import parse_override
+    from sim.config import ConfigError
+
+    progress, tb = not no_progress, not no_tensorboard
+    if resume is not None:
+        if algo or scenario or config or preset or set_ or num_envs or no_share or out:
+            raise ConfigError("--resume continues a run with its saved config; only --steps may change")
+        result = training.resume(resume, steps=steps, progress=progress, tensorboard=tb)
+    else:
+        if algo is None or scenario is None:
+            raise ConfigError("train needs --algo and --scenario (or --resume RUN)")
+        overrides = dict(parse_override(s) for s in set_)
+        if no_share:
+            overrides["share_actor"] = False
+        result = training.train(
+            algo,
+            scenario,
+            steps=steps,
+            seed=seed,
+            num_envs=num_envs,
+            preset=preset,
+            config_file=config,
+            overrides=overrides,
+            out=out,
+            progress=progress,
+            tensorboard=tb,
+            force=force,
+        )
+    console.print(summary_table(result))
+
+
+def summary_table(result):
+    from rich.table import Table
+
+    from ground.train import summary
+
+    s = summary(result)
+    last = s["last"]
+    table = Table(title=f"training summary: {result.run_dir}", show_header=False)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    rows = [
+        ("env steps", f"{s['env_steps']:,}"),
+        ("updates", str(s["updates"])),
+        ("wall time", f"{s['wall_s']:.1f} s"),
+        ("steps/s", f"{s['steps_per_s']:.0f}"),
+        ("mean return (last 32 episodes)", f"{s['recent_return']:.2f}"),
+        ("best rolling return", f"{s['best_return']:.2f}"),
+    ]
+    for key in (
+        "ep_unique_captures",
+        "ep_priority_captured",
+        "ep_failure_rate",
+        "entropy",
+        "approx_kl",
+        "explained_variance",
+    ):
+        if key in last:
+            rows.append((key.removeprefix("ep_").replace("_", " "), f"{last[key]:.3f}"))
+    for k, v in rows:
+        table.add_row(k, v)
+    return table
+
+
+@_friendly
+def eval_command(
+    run: Path = typer.Argument(None, help="run directory (or a .pt checkpoint)"),
+    policy: str = typer.Option(None, "--policy", help="baseline instead of a run: random | greedy"),
+    scenario: str = typer.Option(None, "--scenario", help="scenario (default: the run's own)"),
+    episodes: int = typer.Option(32, "--episodes"),
+    seed: int = typer.Option(0, "--seed"),
+    num_envs: int = typer.Option(16, "--num-envs"),
+    checkpoint: str = typer.Option("last", "--checkpoint", help="last | best"),
+    stochastic: bool = typer.Option(False, "--stochastic", help="sample actions instead of the argmax"),
+    json_out: Path = typer.Option(None, "--json", help="where to write the JSON results"),
+) -> None:
+    """Evaluate a run or a baseline: table of mean ± std per episode, and a JSON file."""
+    from ground.evaluate import BASELINES, evaluate, results_table, write_json
+    from sim.config import ConfigError
+
+    if (run is None) == (policy is None):
+        raise ConfigError("eval needs exactly one of RUN or --policy random|greedy")
+    if policy is not None and policy not in BASELINES:
+        raise ConfigError(f"--policy must be one of {', '.join(BASELINES)}, got {policy!r}")
+    if policy is not None and scenario is None:
+        raise ConfigError("--policy needs --scenario")
+    result = evaluate(
+        policy or run,
+        scenario,
+        episodes=episodes,
+        seed=seed,
+        num_envs=num_envs,
+        deterministic=not stochastic,
+        which=checkpoint,
+    )
+    if json_out is None:
+        tag = f"{result['scenario']}-seed{seed}-e{episodes}"
+        json_out = (
+            (Path(run) / f"eval-{checkpoint}-{tag}.json")
+            if run is not None and Path(run).is_dir()
+            else Path("runs") / "eval" / f"{policy or Path(run).stem}-{tag}.json"
+        )
+    console.print(results_table([result], title=f"{episodes} episodes, seed {seed}"))
+    console.print(f"wrote {write_json(result, json_out)}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``train`` and ``eval`` commands to ``app`` (the lead's ``eomarl`` CLI)."""
+    app.command("train")(train_command)
+    app.command("eval")(eval_command)
+
+
+def main() -> None:
+    """``python -m ground.train``: the train command on its own."""
+    app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
+    app.command()(train_command)
+    app()
