@@ -96,6 +96,13 @@ def point_windows(
     near = d <= np.sin(lam * 1.15 + np.deg2rad(0.3))
     r_c, p_c, t_c, q, a, b, w2 = r_c[near], p_c[near], t_c[near], q[near], a[near], b[near], w2[near]
     sub = _take(params, r_c)
+    # move the expansion point to the closest approach (max of cos psi at tau* = b / (a w^2))
+    for _ in range(2):
+        t_c = t_c + np.arctan(b / np.maximum(a * np.sqrt(w2), 1e-12)) / np.sqrt(w2)
+        p0, v = ecef_unit_and_rate(sub, t_c)
+        w2 = np.einsum("ij,ij->i", v, v)
+        a = np.einsum("ij,ij->i", p0, q)
+        b = np.einsum("ij,ij->i", v, q)
     c2 = cos_lambda**2
     qa = b * b - c2 * w2
     qb = 2 * a * b

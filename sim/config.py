@@ -160,9 +160,10 @@ class ScenarioConfig(_Strict):
             raise ValueError(f"satellite_overrides must have {n} entries (one per satellite)")
         for i, ov in enumerate(self.satellite_overrides):
             try:
-                self.satellite.model_copy(update={}).model_validate({**self.satellite.model_dump(), **ov})
+                SatelliteConfig.model_validate({**self.satellite.model_dump(), **ov})
             except ValidationError as exc:
-                raise ValueError(f"satellite_overrides[{i}]: {exc.errors()[0]['msg']} ({exc.errors()[0]['loc']})")
+                first = exc.errors()[0]
+                raise ValueError(f"satellite_overrides[{i}]: {first['msg']} ({first['loc']})") from None
         if self.observation == "paper18" and self.k != 4:
             raise ValueError("observation 'paper18' needs k = 4")
         return self

@@ -227,7 +227,6 @@ class VectorConstellation:
 
     def _reset_envs(self, envs: np.ndarray) -> None:
         cfg, n, m = self.config, self.n, envs.size
-        t_count = cfg.num_targets
         rnd = cfg.randomization
         draws = [self._draw_episode(self._rngs[e]) for e in envs]
         z = np.stack([d["z"] for d in draws])
@@ -521,7 +520,7 @@ class VectorConstellation:
         look = np.arange(_LOOKAHEAD)
         while True:
             idx = np.minimum(self.ptr[..., None] + look, width - 1)
-            closed = np.take_along_axis(self.w_close, idx, -1) <= t
+            closed = (np.take_along_axis(self.w_close, idx, -1) <= t) & (self.ptr[..., None] + look < width)
             passed = np.cumprod(closed, axis=-1).sum(-1)  # leading closed windows
             self.ptr = np.minimum(self.ptr + passed, width)
             if not (passed == _LOOKAHEAD).any():

@@ -11,8 +11,6 @@ Observation layout and action enum: :mod:`interfaces.observation`, :mod:`interfa
 
 from __future__ import annotations
 
-import functools
-
 import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
@@ -74,11 +72,9 @@ class ConstellationParallelEnv(ParallelEnv):
         self._obs_space = _obs_space(self.core)
         self._act_space = gym.spaces.Discrete(self.core.n_actions)
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - spaces are fixed per env
     def observation_space(self, agent: str) -> gym.spaces.Box:
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
     def action_space(self, agent: str) -> gym.spaces.Discrete:
         return self._act_space
 

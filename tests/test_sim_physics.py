@@ -1,0 +1,102 @@
+"""Orbit, eclipse and access geometry against analytic results and brute-force scans."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.access import eclipse_windows, point_windows
+from sim.constants import J2_EARTH, MU_EARTH_M3_S2, R_EARTH_M
+from sim.ephemeris import gmst_rad, julian_date, sun_direction_eci
+from sim.orbit import CircularOrbits, central_angle_rad, ecef_unit_and_rate, eci_state
+
+A = R_EARTH_M + 500e3
+
+
+def _orbits(n=1, inc=50.0, raan=0.0, u0=225.0, epoch="2024-07-01T00:00:00"):
+    jd = julian_date(epoch)
+    return CircularOrbits(np.full(n, A), np.full(n, np.deg2rad(inc)), np.full(n, np.deg2rad(raan)),
+                          np.full(n, np.deg2rad(u0)), gmst_rad(jd)), jd
+
+
+def test_period_matches_kepler():
+    orb, _ = _orbits()
+    assert orb.period_s[0] == pytest.approx(2 * math.pi * math.sqrt(A**3 / MU_EARTH_M3_S2), rel=1e-12)
+    assert orb.period_s[0] == pytest.approx(5677, abs=2)  # sim-notes: 500 km -> ~5677 s
+    # the propagated satellite returns to (almost) its start after one period; J2 shifts it slightly
+    p = orb.params()
+    r0, _ = eci_state(p, np.array([0.0]))
+    r1, _ = eci_state(p, np.array([2 * math.pi / p.ud[0]]))
+    assert np.linalg.norm(r0) == pytest.approx(A)
+    moved = math.acos(np.clip(np.dot(r0[0], r1[0]) / A**2, -1, 1))
+    # only the node has drifted over the nodal period (J2): at most |RAAN_dot| * T
+    assert moved <= abs(p.raan_d[0]) * 2 * math.pi / p.ud[0] * 1.001
+
+
+def test_j2_raan_rate_matches_analytic():
+    orb, _ = _orbits()
+    n = math.sqrt(MU_EARTH_M3_S2 / A**3)
+    analytic = -1.5 * n * J2_EARTH * (R_EARTH_M / A) ** 2 * math.cos(np.deg2rad(50))
+    assert orb.raan_dot[0] == pytest.approx(analytic, rel=1e-12)
+    assert np.rad2deg(analytic) * 86400 == pytest.approx(-4.92, abs=0.03)  # deg/day, 500 km / 50 deg
+    # measured from the propagated orbit normal over one day
+    p = orb.params()
+    t = np.array([0.0, 86400.0])
+    r, v = eci_state(p, t)
+    h = np.cross(r, v)
+    node = np.arctan2(h[:, 0], -h[:, 1])
+    assert (node[1] - node[0]) / 86400 == pytest.approx(analytic, rel=1e-6)
+
+
+def test_eclipse_fraction_beta_zero():
+    # equinox and an equatorial orbit: the Sun lies in the orbit plane (beta ~ 0)
+    orb, jd = _orbits(inc=0.0, u0=0.0, epoch="2024-03-20T03:06:00")
+    sun = sun_direction_eci(jd)
+    assert abs(sun[2]) < 1e-3
+    w = eclipse_windows(orb.params(), jd, 0.0, 3 * 5677.0)
+    durations = w.close_s - w.open_s
+    keplerian = math.asin(R_EARTH_M / A) / math.pi * orb.period_s[0]  # cylindrical shadow
+    assert keplerian == pytest.approx(2145, abs=5)  # sim-notes
+    # the satellite sweeps the shadow's 2 asin(R/a) at its J2 rate u_dot, minus the Sun's motion
+    sun_rate = 2 * math.pi / (365.25 * 86400)
+    expected = 2 * math.asin(R_EARTH_M / A) / (orb.params().ud[0] - sun_rate)
+    full = durations[(w.open_s > 0) & (w.close_s < 3 * 5677.0)]
+    assert full.size >= 2
+    np.testing.assert_allclose(full, expected, rtol=2e-3)
+
+
+def test_imaging_central_angle():
+    lam = central_angle_rad(A, np.deg2rad(45.0))
+    assert np.rad2deg(lam) == pytest.approx(4.03, abs=0.01)  # sim-notes
+    assert np.rad2deg(central_angle_rad(A, np.deg2rad(10.0))) == pytest.approx(14.0, abs=0.1)
+
+
+def test_windows_match_brute_force_scan():
+    orb, _ = _orbits(n=2, raan=0.0)
+    orb = CircularOrbits(orb.a_m, orb.inc_rad, np.deg2rad([0.0, 90.0]), orb.u0_rad, orb.theta0_rad)
+    rng = np.random.default_rng(3)
+    z, lon = rng.uniform(-1, 1, 300), rng.uniform(0, 2 * np.pi, 300)
+    pts = np.stack([np.sqrt(1 - z * z) * np.cos(lon), np.sqrt(1 - z * z) * np.sin(lon), z], -1)[None]
+    cos_l = float(np.cos(central_angle_rad(A, np.deg2rad(45.0))))
+    p = orb.params()
+    w = point_windows(p, pts, np.zeros(2, dtype=np.int64), cos_l, 0.0, 11400.0)
+    ts = np.arange(0.0, 11400.0, 0.25)
+    u, _ = ecef_unit_and_rate(p.expand(1), ts[None, :])
+    matched = 0
+    for r in range(2):
+        vis = (u[r] @ pts[0].T) >= cos_l
+        edges = np.diff(vis.astype(np.int8), axis=0)
+        for m, j in np.argwhere(edges == 1):
+            closes = np.nonzero(edges[m:, j] == -1)[0]
+            if closes.size == 0 or closes[0] * 0.25 < 10.0:  # grazing passes under 10 s may be skipped
+                continue
+            sel = (w.row == r) & (w.point == j)
+            assert sel.any(), f"missed a {closes[0] * 0.25:.0f} s window of point {j}"
+            err = np.min(np.abs(w.open_s[sel] - (ts[m] + 0.125)))
+            assert err <= 0.25
+            matched += 1
+    assert matched > 50
+    # every window reported is real: the midpoint is visible
+    mid = 0.5 * (w.open_s + w.close_s)
+    rr, _ = ecef_unit_and_rate(type(p)(**{k: np.asarray(v)[w.row] for k, v in p.__dict__.items()}), mid)
+    assert (np.einsum("ij,ij->i", rr, pts[0][w.point]) >= cos_l).all()
