@@ -51,7 +51,8 @@ from sim.stations import station_unit_vectors
 
 # task kinds (internal); CAPTURE covers every capture slot
 CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3
-_LOOKAHEAD = 32  # windows scanned past the pointer when listing the next K opportunities
+_RESET_CHUNK_ROWS = 32  # satellite rows per vectorised window computation (keeps arrays in cache)
+_LOOKAHEAD = 16  # windows scanned past the pointer when listing the next K opportunities
 _EPS_S = 1e-9
 
 
@@ -223,7 +224,8 @@ class VectorConstellation:
         seqs = np.random.SeedSequence(seed).spawn(self.num_envs)
         self._rngs = [np.random.default_rng(s) for s in seqs]
         self._reset_envs(np.arange(self.num_envs))
-        return self.observe(), self.info()
+        obs, mask = self._observe_and_mask()
+        return obs, self.info(mask)
 
     def _reset_envs(self, envs: np.ndarray) -> None:
         cfg, n, m = self.config, self.n, envs.size
@@ -235,9 +237,7 @@ class VectorConstellation:
         pts = np.stack([rho * np.cos(lon), rho * np.sin(lon), z], axis=-1)  # (M, T, 3)
         self.tgt_ecef[envs] = pts
         self.tgt_priority[envs] = np.stack([d["priority"] for d in draws])
-        rows_params = _tile_params(self._params, m)
-        wins = point_windows(rows_params, pts, np.repeat(np.arange(m), n), self._cos_img, 0.0, self._duration)
-        w_open, w_close, w_tgt, count = pack_windows(wins, m * n, sort_by="close")
+        w_open, w_close, w_tgt, count = self._target_windows(pts)
         if w_open.shape[1] > self.w_open.shape[2]:
             self._grow_windows(max(w_open.shape[1], int(self.w_open.shape[2] * 1.5)))
         width = self.w_open.shape[2]
@@ -277,6 +277,25 @@ class VectorConstellation:
         for key in _STAT_KEYS:
             self._stats[key][envs] = 0.0
         self._refresh(envs)
+
+    def _target_windows(self, pts: np.ndarray):
+        """Packed target windows of M envs' target sets (M, T, 3), computed in cache-sized chunks."""
+        n, m = self.n, pts.shape[0]
+        chunk = max(1, _RESET_CHUNK_ROWS // n)
+        parts = []
+        for lo in range(0, m, chunk):
+            sub = pts[lo:lo + chunk]
+            rows = _tile_params(self._params, sub.shape[0])
+            wins = point_windows(rows, sub, np.repeat(np.arange(sub.shape[0]), n), self._cos_img, 0.0,
+                                 self._duration)
+            parts.append(pack_windows(wins, sub.shape[0] * n, sort_by="close"))
+        width = max(p[0].shape[1] for p in parts)
+
+        def cat(i, fill):
+            return np.concatenate([np.pad(p[i], ((0, 0), (0, width - p[i].shape[1])), constant_values=fill)
+                                   for p in parts])
+
+        return cat(0, np.inf), cat(1, np.inf), cat(2, -1), np.concatenate([p[3] for p in parts])
 
     def _draw_episode(self, rng: np.random.Generator) -> dict:
         cfg, n = self.config, self.n
@@ -472,13 +491,13 @@ class VectorConstellation:
         done = terminated | truncated
         info["episode_done"] = done
         info["episode"] = {key: val.copy() for key, val in st.items()}
-        obs = self.observe()
+        obs, mask = self._observe_and_mask()
         if self.autoreset and done.any():
             info["final_obs"] = obs.copy()
             info["final_state"] = global_state(obs)
             self._reset_envs(np.nonzero(done)[0])
-            obs = self.observe()
-        info.update(self.info())
+            obs, mask = self._observe_and_mask()
+        info.update(self.info(mask))
         return obs, reward, terminated, truncated, info
 
     def _solar_energy(self, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
@@ -514,32 +533,38 @@ class VectorConstellation:
         self._update_upcoming()
 
     def _update_upcoming(self) -> None:
-        """Advance each satellite's window pointer and list its next K not-yet-self-imaged targets."""
+        """Advance each satellite's window pointer and list its next K not-yet-self-imaged targets.
+
+        Windows are sorted by close time, so the pointer only moves forward; the list comes
+        from a look-ahead slice of ``_LOOKAHEAD`` windows past it (flat gathers, no loops over
+        envs or satellites).
+        """
         b, n, width = self.w_close.shape
         t = self.t[:, None, None]
         look = np.arange(_LOOKAHEAD)
+        row_base = (np.arange(b * n) * width).reshape(b, n, 1)
+        close_flat = self.w_close.reshape(-1)
         while True:
-            idx = np.minimum(self.ptr[..., None] + look, width - 1)
-            closed = (np.take_along_axis(self.w_close, idx, -1) <= t) & (self.ptr[..., None] + look < width)
+            pos = self.ptr[..., None] + look
+            flat = row_base + np.minimum(pos, width - 1)
+            closed = (close_flat[flat] <= t) & (pos < width)
             passed = np.cumprod(closed, axis=-1).sum(-1)  # leading closed windows
-            self.ptr = np.minimum(self.ptr + passed, width)
+            self.ptr = self.ptr + passed
             if not (passed == _LOOKAHEAD).any():
                 break
-        idx = np.minimum(self.ptr[..., None] + look, width - 1)
-        in_range = (self.ptr[..., None] + look) < np.minimum(self.w_count[..., None], width)
-        tgt = np.take_along_axis(self.w_tgt, idx, -1)
-        env_idx = np.arange(b)[:, None, None]
-        sat_idx = np.arange(n)[None, :, None]
-        seen = self.imaged_self[env_idx, sat_idx, np.maximum(tgt, 0)]
-        usable = in_range & (tgt >= 0) & ~seen & (np.take_along_axis(self.w_close, idx, -1) > t)
+        pos = self.ptr[..., None] + look
+        flat = row_base + np.minimum(pos, width - 1)
+        tgt = self.w_tgt.reshape(-1)[flat]
+        seen_flat = (np.arange(b * n) * self.imaged_self.shape[2]).reshape(b, n, 1) + np.maximum(tgt, 0)
+        seen = self.imaged_self.reshape(-1)[seen_flat]
+        usable = (pos < self.w_count[..., None]) & (tgt >= 0) & ~seen & (close_flat[flat] > t)
         rank = np.cumsum(usable, axis=-1) - 1
         pick = usable[..., None] & (rank[..., None] == np.arange(self.k))  # (B, N, L, K)
         has = pick.any(axis=2)
-        pos = np.argmax(pick, axis=2)
-        widx = np.take_along_axis(idx, pos, -1)
-        self.up_tgt = np.where(has, np.take_along_axis(self.w_tgt, widx, -1), -1)
-        self.up_open = np.where(has, np.take_along_axis(self.w_open, widx, -1), np.inf)
-        self.up_close = np.where(has, np.take_along_axis(self.w_close, widx, -1), np.inf)
+        wflat = np.take_along_axis(flat, np.argmax(pick, axis=2), -1)
+        self.up_tgt = np.where(has, self.w_tgt.reshape(-1)[wflat], -1)
+        self.up_open = np.where(has, self.w_open.reshape(-1)[wflat], np.inf)
+        self.up_close = np.where(has, close_flat[wflat], np.inf)
 
     def telemetry(self) -> SatelliteTelemetry:
         """Raw telemetry of every satellite, batch shape (B, N): the flight runtime's view."""
@@ -575,7 +600,14 @@ class VectorConstellation:
 
     def action_masks(self) -> np.ndarray:
         """Valid actions (B, N, K+3); a failed satellite may only charge."""
-        mask = action_mask(self.telemetry())
+        return self._mask(self.telemetry())
+
+    def _observe_and_mask(self) -> tuple[np.ndarray, np.ndarray]:
+        tel = self.telemetry()
+        return encode(tel, self.spec), self._mask(tel)
+
+    def _mask(self, tel: SatelliteTelemetry) -> np.ndarray:
+        mask = action_mask(tel)
         dead = ~self.alive
         mask[dead] = False
         mask[dead, self.k + 2] = True
@@ -585,8 +617,9 @@ class VectorConstellation:
         """Centralised-critic state (B, N * obs_dim)."""
         return global_state(self.observe() if obs is None else obs)
 
-    def info(self) -> dict:
-        return {"action_mask": self.action_masks(), "alive": self.alive.copy(), "time_s": self.t.copy()}
+    def info(self, mask: np.ndarray | None = None) -> dict:
+        """Per-step information every API exposes: action masks, alive flags, env times [s]."""
+        return {"action_mask": self.action_masks() if mask is None else mask, "alive": self.alive.copy(), "time_s": self.t.copy()}
 
     def episode_stats(self) -> dict[str, np.ndarray]:
         """Running statistics of the current episode of every env (copies)."""
