@@ -9,7 +9,8 @@ Run directory layout (``eomarl train --out runs/NAME``)::
       tb/                   TensorBoard event files (same scalars, x axis = env steps)
       summary.json          final summary, written when training finishes
       checkpoints/last.pt   full training state, every `checkpoint_every` updates and at the end
-      checkpoints/best.pt   weights at the best rolling mean episode return so far
+      checkpoints/best.pt   weights at the best mean return of the last 32 episodes (ranked once
+                            8 episodes have ended; the final weights if none ever were)
 
 Both checkpoint files are written atomically (temporary file in the same folder, fsync,
 ``os.replace``): a crash leaves either the previous or the new file, never a torn one.
@@ -194,8 +195,7 @@ class LoadedPolicy:
         mask_t = torch.as_tensor(np.asarray(mask, dtype=bool))
         if obs_t.dim() != 3 or obs_t.shape[1:] != (self.num_satellites, self.obs_dim):
             raise CheckpointError(
-                f"policy expects observations (B, {self.num_satellites}, {self.obs_dim}), "
-                f"got {tuple(obs_t.shape)}"
+                f"policy expects observations (B, {self.num_satellites}, {self.obs_dim}), got {tuple(obs_t.shape)}"
             )
         if self.centralised:
             return self.actors[0](obs_t.reshape(obs_t.shape[0], -1), mask_t)
@@ -224,8 +224,7 @@ class LoadedPolicy:
             )
         if num_satellites != self.num_satellites:
             raise CheckpointError(
-                f"policy {self.path} controls {self.num_satellites} satellites, "
-                f"the {what} has {num_satellites}"
+                f"policy {self.path} controls {self.num_satellites} satellites, the {what} has {num_satellites}"
             )
 
 
@@ -234,9 +233,7 @@ def build_algorithm(meta: dict):
     from ground.algos import EnvDims, build
     from ground.config import validate
 
-    dims = EnvDims(
-        n=int(meta["num_satellites"]), obs_dim=int(meta["obs_dim"]), n_actions=int(meta["n_actions"])
-    )
+    dims = EnvDims(n=int(meta["num_satellites"]), obs_dim=int(meta["obs_dim"]), n_actions=int(meta["n_actions"]))
     with torch.random.fork_rng():  # building initialises weights; leave the caller's RNG alone
         return build(meta["algo"], dims, validate(meta["train_config"]))
 

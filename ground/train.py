@@ -174,9 +174,7 @@ class Trainer:
             buf.truncated[t] = torch.from_numpy(truncated)
             if truncated.any():  # time limit: bootstrap from the pre-reset observation
                 final = torch.from_numpy(info["final_obs"][truncated])
-                final_values[t, torch.from_numpy(truncated)] = algo.values(
-                    final, final.reshape(final.shape[0], -1)
-                )
+                final_values[t, torch.from_numpy(truncated)] = algo.values(final, final.reshape(final.shape[0], -1))
             for e in np.nonzero(info["episode_done"])[0]:
                 ep = info["episode"]
                 finished.append(
@@ -241,6 +239,8 @@ class Trainer:
                 ckpt.atomic_save(self.checkpoint(with_train_state=False), self._ckpt_path(ckpt.BEST))
             if self.update % self.cfg.checkpoint_every == 0 or self.done:
                 self.save()
+            if self.done and not self._ckpt_path(ckpt.BEST).exists():  # too few episodes to rank: final weights
+                ckpt.atomic_save(self.checkpoint(with_train_state=False), self._ckpt_path(ckpt.BEST))
         elif len(self.recent) >= BEST_MIN_EPISODES:
             self.best_return = max(self.best_return, self.recent_return)
         return row
@@ -372,13 +372,9 @@ class Trainer:
         except ckpt.CheckpointError:
             raise
         except Exception as exc:
-            raise ckpt.CheckpointError(
-                f"checkpoint in {path} is inconsistent: {type(exc).__name__}: {exc}"
-            ) from None
+            raise ckpt.CheckpointError(f"checkpoint in {path} is inconsistent: {type(exc).__name__}: {exc}") from None
         if not isinstance(self.env, VectorConstellation) or self.env.num_envs != self.cfg.num_envs:
-            raise ckpt.CheckpointError(
-                f"checkpoint in {path} holds a simulator state that does not match the run"
-            )
+            raise ckpt.CheckpointError(f"checkpoint in {path} holds a simulator state that does not match the run")
 
 
 def _short(value) -> str:
@@ -481,8 +477,7 @@ class _ProgressBar:
             BarColumn(),
             MofNCompleteColumn(),
             TextColumn(
-                "{task.fields[sps]:>7.0f} steps/s  return {task.fields[ret]:>8.2f}  "
-                "failures {task.fields[fail]:>5.1%}"
+                "{task.fields[sps]:>7.0f} steps/s  return {task.fields[ret]:>8.2f}  failures {task.fields[fail]:>5.1%}"
             ),
             TimeRemainingColumn(),
         )
