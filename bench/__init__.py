@@ -1,0 +1,1 @@
+"""Benchmarks (``make bench``): each module has ``run(quick) -> dict``; results go to bench/results/."""

@@ -1,0 +1,49 @@
+"""``make bench``: run every benchmark module present and write bench/results/<name>.json.
+
+Usage: ``python -m bench.run [--quick] [names...]``. Ratios inside one JSON are measured side
+by side in the same run; absolute numbers on this shared 2-core machine are noisy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import platform
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+BENCHES = ("sim_bench", "train_bench", "bundle_bench", "flight_bench", "sitl_bench")
+RESULTS = Path(__file__).parent / "results"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="small sizes (CI smoke)")
+    parser.add_argument("names", nargs="*", default=list(BENCHES))
+    args = parser.parse_args(argv)
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    for name in args.names:
+        try:
+            module = importlib.import_module(f"bench.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"bench.{name}":
+                print(f"skip {name}: not present")
+                continue
+            raise
+        print(f"== {name} ...", flush=True)
+        t0 = time.perf_counter()
+        result = module.run(quick=args.quick)
+        result["_meta"] = {"quick": args.quick, "wall_s": round(time.perf_counter() - t0, 1),
+                           "machine": platform.platform(), "python": platform.python_version(),
+                           "date": datetime.now(UTC).isoformat(timespec="seconds")}
+        out = RESULTS / f"{name.removesuffix('_bench')}.json"
+        tmp = out.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(result, indent=2) + "\n")
+        tmp.replace(out)
+        print(json.dumps(result, indent=2)[:3000])
+
+
+if __name__ == "__main__":
+    main()
