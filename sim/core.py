@@ -201,6 +201,7 @@ class VectorConstellation:
         self.mode = np.full((b, n), NADIR, dtype=np.int64)
         self.mode_tgt = np.zeros((b, n), dtype=np.int64)
         self.slew_c0 = np.broadcast_to(np.eye(3), (b, n, 3, 3)).copy()
+        self.attitude_dcm = self.slew_c0.copy()  # body <- inertial DCM at the current time
         self.slew_start = np.zeros((b, n))
         self.slew_dur = np.zeros((b, n))
         self.slew_rate_peak = np.zeros((b, n))
@@ -368,7 +369,7 @@ class VectorConstellation:
         new = alive & ~same
 
         # --- start new tasks: pointing mode, slew, completion time
-        c_now, _ = self._attitude(t0)
+        c_now = self.attitude_dcm  # computed when time last moved (same t0)
         new_mode = np.select([kind == CAPTURE, kind == DOWNLINK, kind == CHARGE], [TARGET, NADIR, SUN], self.mode)
         new_mode_tgt = np.where(kind == CAPTURE, tgt, self.mode_tgt)
         c_new = self._frames(slice(None), t0, new_mode, new_mode_tgt)
@@ -524,10 +525,12 @@ class VectorConstellation:
         """Recompute wheel speeds and the next-K opportunity lists after time moved."""
         if isinstance(envs, slice):
             c, frac = self._attitude(self.t)
+            self.attitude_dcm = c
             rate = np.where((frac < 1.0)[..., None], self.slew_rate_peak[..., None] * self.slew_axis, 0.0)
             self.wheel_speed = wheel_speeds(c, self.h_inertial, rate, self.sat.inertia, self.sat.wheel_inertia)
         else:
             c = self.slew_c0[envs]
+            self.attitude_dcm[envs] = c
             self.wheel_speed[envs] = wheel_speeds(c, self.h_inertial[envs], 0.0, self.sat.inertia,
                                                   self.sat.wheel_inertia)
         self._update_upcoming()
