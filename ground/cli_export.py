@@ -1,0 +1,84 @@
+"""``eomarl export RUN --out bundles/NAME`` and ``eomarl verify-bundle DIR``: see :mod:`ground.export`.
+
+:func:`register` adds both commands to the main CLI. Every
+:class:`interfaces.errors.EomarlError` (missing run, mismatched spec, failed parity, a bundle
+the flight loader refuses) is printed as one red line and exits with status 2.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from interfaces.errors import EomarlError
+
+console = Console(highlight=False)
+
+
+def _fail(exc: Exception) -> None:
+    console.print(f"[bold red]error:[/] {exc}")
+    raise typer.Exit(code=2)
+
+
+def export_command(
+    run: Path = typer.Argument(..., help="run directory (or a .pt checkpoint) written by `eomarl train`"),
+    out: Path = typer.Option(None, "--out", help="bundle directory (default bundles/<run name>)"),
+    checkpoint: str = typer.Option("last", "--checkpoint", help="last | best"),
+    samples: int = typer.Option(10_000, "--parity-samples", min=1,
+                                help="rollout observations per satellite for the torch-vs-onnxruntime check"),
+    seed: int = typer.Option(0, "--seed", help="seed of the parity rollouts"),
+    force: bool = typer.Option(False, "--force", help="replace an existing bundle in --out"),
+) -> None:
+    """Export a trained run to a policy bundle: one ONNX actor per satellite plus manifest.json."""
+    from ground.export import export_run
+
+    try:
+        result = export_run(run, out, which=checkpoint, parity_samples=samples, seed=seed, force=force)
+    except EomarlError as exc:
+        _fail(exc)
+    m = result.manifest
+    table = Table(title=f"policy bundle {result.out}", show_header=True)
+    for col in ("file", "satellites", "KiB", "sha256", "max |Δlogit|", "greedy mismatches"):
+        table.add_column(col, justify="left" if col in ("file", "sha256") else "right")
+    for report in result.parity:
+        entry = result.files[report.file]
+        table.add_row(report.file, ",".join(map(str, report.satellites)), f"{entry['bytes'] / 1024:.1f}",
+                      entry["sha256"][:16], f"{report.max_abs_diff:.2e}", str(report.greedy_mismatches))
+    console.print(table)
+    console.print(f"{m['algorithm']} on {m['scenario']}, {m['training_env_steps']:,} env steps, "
+                  f"{'centralised joint policy (ground/hub only)' if m['centralised'] else 'decentralised'}, "
+                  f"spec {m['observation_spec']['name']} (hash {m['observation_spec']['hash'][:12]}), "
+                  f"opset {m['onnx']['opset']}")
+    for report in result.parity:
+        console.print(report.line())
+    console.print(f"wrote {result.out} in {result.wall_s:.1f} s")
+
+
+def verify_command(
+    bundle: Path = typer.Argument(..., help="policy bundle directory"),
+    sat_id: int = typer.Option(None, "--sat-id", help="check only what this satellite loads (its own file)"),
+) -> None:
+    """Verify a policy bundle exactly as the flight loader does (every file, or one satellite's)."""
+    from flight.policy import load_bundle, verify_bundle
+
+    try:
+        if sat_id is None:
+            manifest = verify_bundle(bundle)
+            what = "every file"
+        else:
+            manifest = dict(load_bundle(bundle, sat_id).manifest)
+            what = f"satellite {sat_id}"
+    except EomarlError as exc:
+        _fail(exc)
+    console.print(f"[green]ok[/]: {bundle} ({what}): {manifest['algorithm']} on {manifest['scenario']}, "
+                  f"satellites {manifest['satellites']}, spec {manifest['observation_spec']['name']}, "
+                  f"format {manifest['format_version']}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``export`` and ``verify-bundle`` to ``app`` (the lead's ``eomarl`` CLI)."""
+    app.command("export")(export_command)
+    app.command("verify-bundle")(verify_command)
