@@ -278,6 +278,17 @@ def _read_manifest(bundle: Path) -> tuple[dict, ObservationSpec, str]:
 
     _check_keys(manifest, _TOP_LEVEL, "manifest", path)
     _check_keys(manifest["observation_spec"], _SPEC_KEYS, "observation_spec", path)
+    for name, entry in manifest["files"].items():
+        if not _plain_file_name(name) or name == MANIFEST:
+            raise ManifestError(f"{path}: files lists {name!r}; only plain file names inside the bundle "
+                                "(no directories, not the manifest itself) are allowed")
+        if not isinstance(entry, dict):
+            raise ManifestError(f"{path}: files[{name!r}] should be an object, found {_short(entry)}")
+        _check_keys(entry, _FILE_KEYS, f"files[{name!r}]", path)
+        sha = entry["sha256"]
+        if len(sha) != 64 or any(c not in "0123456789abcdef" for c in sha):
+            raise ManifestError(f"{path}: files[{name!r}].sha256 should be 64 lowercase hex digits, "
+                                f"found {_short(sha)}")
     satellites = _sat_ids(manifest["satellites"], "satellites", path)
     if not manifest["policies"]:
         raise ManifestError(f"{path}: policies is empty")
@@ -295,17 +306,6 @@ def _read_manifest(bundle: Path) -> tuple[dict, ObservationSpec, str]:
     if manifest["centralised"] and len(manifest["policies"]) != 1:
         raise ManifestError(f"{path}: a centralised bundle holds exactly one joint policy, "
                             f"found {len(manifest['policies'])}")
-    for name, entry in manifest["files"].items():
-        if not _plain_file_name(name) or name == MANIFEST:
-            raise ManifestError(f"{path}: files lists {name!r}; only plain file names inside the bundle "
-                                "(no directories, not the manifest itself) are allowed")
-        if not isinstance(entry, dict):
-            raise ManifestError(f"{path}: files[{name!r}] should be an object, found {_short(entry)}")
-        _check_keys(entry, _FILE_KEYS, f"files[{name!r}]", path)
-        sha = entry["sha256"]
-        if len(sha) != 64 or any(c not in "0123456789abcdef" for c in sha):
-            raise ManifestError(f"{path}: files[{name!r}].sha256 should be 64 lowercase hex digits, "
-                                f"found {_short(sha)}")
     spec = check_spec(manifest, path)
     return manifest, spec, hashlib.sha256(raw).hexdigest()
 
@@ -502,6 +502,8 @@ class _Policy:
 
     def _selftest(self, entry: Mapping) -> None:
         test = entry["selftest"]
+        if not test["obs"]:
+            raise PolicySelfTestError(f"{self.path}: {entry['file']} has no self-test vectors in the manifest")
         try:
             obs = np.asarray(test["obs"], dtype=np.float32)
             mask = np.asarray(test["action_mask"], dtype=bool)

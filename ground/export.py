@@ -217,7 +217,7 @@ def simplify(model: onnx.ModelProto) -> onnx.ModelProto:
 
 # ------------------------------------------------------------------ observations
 def rollout_observations(policy: PolicyLike, samples: int = PARITY_SAMPLES, seed: int = 0,
-                         num_envs: int = 64) -> tuple[np.ndarray, np.ndarray]:
+                         num_envs: int = 32) -> tuple[np.ndarray, np.ndarray]:
     """``samples`` (obs (S, N, obs_dim) float32, masks (S, N, A) bool) from real simulator rollouts.
 
     The torch policy samples its own actions (Gumbel-max on its masked logits, numpy RNG from
@@ -236,7 +236,7 @@ def rollout_observations(policy: PolicyLike, samples: int = PARITY_SAMPLES, seed
     if env.n != policy.num_satellites:
         raise ExportError(f"scenario {cfg.name!r} has {env.n} satellites, the policy controls {policy.num_satellites}")
     rng = np.random.default_rng(seed)
-    obs, info = env.reset(seed=seed)
+    obs, info = env.observe(), env.info()  # the constructor has reset every env with `seed`
     obs_rows, mask_rows, have = [], [], 0
     while have < samples:
         mask = info["action_mask"]
