@@ -1,0 +1,278 @@
+"""``flight.toml``: the runtime's parameter table (parsed with :mod:`tomllib`, typed, validated).
+
+Every key is optional; a missing file means all defaults. Unknown sections or keys, wrong
+types and out-of-range values raise :class:`~flight.errors.ConfigError` naming the key, so
+a typo never silently falls back to a default. Times are seconds, fractions are of the
+capacity / limit. Example with every default::
+
+    [link]
+    system_id = 0                 # our MAVLink system id; 0: sat_id + 1
+    component_id = 191            # MAV_COMP_ID_ONBOARD_COMPUTER
+    link_id = -1                  # signing link id of our stream; -1: sat_id
+    peer_timeout_s = 10.0         # housekeeping stops to a peer silent for this long
+    max_peers = 8                 # housekeeping destinations kept (most recent first)
+
+    [decision]
+    policy_budget_s = 0.020       # policy.decide() slower than this: answer discarded (safe action);
+                                  # ~1000x the ONNX actor's p99, so scheduler noise never trips it
+    decision_budget_s = 0.005     # datagram received -> command sent; slower: counted overrun only
+    telemetry_max_age_s = 2.0     # snapshot older than this (its signing timestamp): stale
+    link_timeout_s = 10.0         # no valid snapshot for this long: safe mode (LINK_LOSS)
+    assembly_timeout_s = 0.5      # SAT_STATE whose snapshot stays incomplete this long: safe answer
+    ack_timeout_s = 0.25          # TASK_COMMAND not acknowledged after this: re-send
+    command_retries = 2           # re-sends before the command is given up (ACK_TIMEOUT event)
+
+    [supervisor]
+    battery_rule = true
+    battery_min_fraction = 0.10   # stored energy below this fraction of capacity: charge
+    wheel_rule = true
+    wheel_max_fraction = 0.85     # any |wheel speed| above this fraction of the limit: desaturate
+    downlink_rule = true          # downlink only inside a ground-station window
+    capture_rule = true           # capture only a slot holding a listed opportunity
+    fallback = "charge"           # replacement for a refused capture/downlink: "charge" | "greedy"
+
+    [safe_mode]
+    invalid_snapshots_to_safe = 1 # consecutive invalid/incomplete/stale snapshots that enter safe mode
+    policy_faults_to_safe = 1     # consecutive policy errors / NaN outputs that enter safe mode
+    overruns_to_safe = 3          # consecutive policy-budget overruns that enter safe mode
+    recovery_snapshots = 3        # valid snapshots in a row that leave INVALID_TELEMETRY safe mode
+    recovery_decisions = 3        # healthy shadow decisions in a row that leave POLICY_FAULT /
+                                  # DEADLINE_OVERRUN safe mode (LINK_LOSS leaves on the first
+                                  # fresh valid snapshot; GROUND_COMMAND only on ground command)
+
+    [housekeeping]
+    heartbeat_period_s = 1.0      # HEARTBEAT + EOMARL_HEALTH rate (1 Hz)
+    latency_window = 1000         # decisions the p50/p99 latencies are computed over
+    gc_freeze = true              # gc.freeze() after start-up: fewer collector pauses in the loop
+
+    [events]
+    log_max_bytes = 1000000       # rotate the JSON-lines log at this size
+    log_backups = 3               # rotated files kept (events.jsonl.1 .. .N)
+    ring_size = 256               # recent events kept in memory
+    burst = 5                     # events of one id sent/logged back to back before throttling
+    per_id_rate_hz = 1.0          # then at most this many per second per id (the rest counted)
+    bus_min_severity = "INFO"     # less severe events go to the log only, not on the bus
+
+    [files]
+    state_file = ""               # "" : no state file (overridden by --state-file)
+    event_log = ""                # "" : no JSON-lines log (overridden by --event-log)
+    fsync = false                 # fsync the state file on every write (power-loss safety)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from flight.errors import ConfigError
+from interfaces.mavlink.dialect import Severity
+
+
+def _range(low: float | None = None, high: float | None = None, *, low_open: bool = False) -> dict:
+    return {"low": low, "high": high, "low_open": low_open}
+
+
+def _choices(*values: str) -> dict:
+    return {"choices": values}
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """MAVLink identity and peer handling."""
+
+    system_id: int = field(default=0, metadata=_range(0, 255))
+    """Our MAVLink system id (1..255); 0 means ``sat_id + 1``."""
+    component_id: int = field(default=191, metadata=_range(0, 255))
+    """Our MAVLink component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER)."""
+    link_id: int = field(default=-1, metadata=_range(-1, 255))
+    """Signing link id of our outgoing stream; -1 means ``sat_id``."""
+    peer_timeout_s: float = field(default=10.0, metadata=_range(0.0, low_open=True))
+    """A peer silent for this long gets no more HEARTBEAT/HEALTH/EVENT [s]."""
+    max_peers: int = field(default=8, metadata=_range(1, 64))
+    """At most this many housekeeping destinations (the most recently heard)."""
+
+
+@dataclass(frozen=True)
+class DecisionConfig:
+    """Time budgets and timeouts of the decision loop [s]."""
+
+    policy_budget_s: float = field(default=0.020, metadata=_range(0.0, low_open=True))
+    decision_budget_s: float = field(default=0.005, metadata=_range(0.0, low_open=True))
+    telemetry_max_age_s: float = field(default=2.0, metadata=_range(0.0, low_open=True))
+    link_timeout_s: float = field(default=10.0, metadata=_range(0.0, low_open=True))
+    assembly_timeout_s: float = field(default=0.5, metadata=_range(0.0, low_open=True))
+    ack_timeout_s: float = field(default=0.25, metadata=_range(0.0, low_open=True))
+    command_retries: int = field(default=2, metadata=_range(0, 10))
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """Safety rules applied to every action before it is commanded (see :mod:`flight.supervisor`)."""
+
+    battery_rule: bool = True
+    battery_min_fraction: float = field(default=0.10, metadata=_range(0.0, 1.0))
+    wheel_rule: bool = True
+    wheel_max_fraction: float = field(default=0.85, metadata=_range(0.0, 1.0, low_open=True))
+    downlink_rule: bool = True
+    capture_rule: bool = True
+    fallback: str = field(default="charge", metadata=_choices("charge", "greedy"))
+
+
+@dataclass(frozen=True)
+class SafeModeConfig:
+    """When safe mode is entered and left (see :class:`flight.supervisor.SafeMode`)."""
+
+    invalid_snapshots_to_safe: int = field(default=1, metadata=_range(1, 1000))
+    policy_faults_to_safe: int = field(default=1, metadata=_range(1, 1000))
+    overruns_to_safe: int = field(default=3, metadata=_range(1, 1000))
+    recovery_snapshots: int = field(default=3, metadata=_range(1, 1000))
+    recovery_decisions: int = field(default=3, metadata=_range(1, 1000))
+
+
+@dataclass(frozen=True)
+class HousekeepingConfig:
+    """HEARTBEAT / EOMARL_HEALTH rate and the latency statistics window."""
+
+    heartbeat_period_s: float = field(default=1.0, metadata=_range(0.01, 60.0))
+    latency_window: int = field(default=1000, metadata=_range(10, 1_000_000))
+    gc_freeze: bool = True
+
+
+@dataclass(frozen=True)
+class EventsConfig:
+    """The event log (JSON lines, rotating) and EOMARL_EVENT throttling."""
+
+    log_max_bytes: int = field(default=1_000_000, metadata=_range(4096, 1 << 34))
+    log_backups: int = field(default=3, metadata=_range(0, 100))
+    ring_size: int = field(default=256, metadata=_range(1, 100_000))
+    burst: int = field(default=5, metadata=_range(1, 10_000))
+    per_id_rate_hz: float = field(default=1.0, metadata=_range(0.0, 1000.0, low_open=True))
+    bus_min_severity: str = field(default="INFO", metadata=_choices(*(s.name for s in Severity)))
+
+
+@dataclass(frozen=True)
+class FilesConfig:
+    """Where the state file and event log live ("" = none); the command line overrides them."""
+
+    state_file: str = ""
+    event_log: str = ""
+    fsync: bool = False
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """The whole parameter table; ``FlightConfig()`` is the default."""
+
+    link: LinkConfig = field(default_factory=LinkConfig)
+    decision: DecisionConfig = field(default_factory=DecisionConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    safe_mode: SafeModeConfig = field(default_factory=SafeModeConfig)
+    housekeeping: HousekeepingConfig = field(default_factory=HousekeepingConfig)
+    events: EventsConfig = field(default_factory=EventsConfig)
+    files: FilesConfig = field(default_factory=FilesConfig)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """The table as plain data (what the STARTED event records)."""
+        return dataclasses.asdict(self)
+
+
+_SECTION_TYPES = {
+    "link": LinkConfig, "decision": DecisionConfig, "supervisor": SupervisorConfig,
+    "safe_mode": SafeModeConfig, "housekeeping": HousekeepingConfig, "events": EventsConfig,
+    "files": FilesConfig,
+}  # fmt: skip
+
+
+def _check_value(where: str, f: dataclasses.Field, value: Any) -> Any:
+    kind = type(f.default)
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+    elif kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be an integer, got {value!r}")
+    elif kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where} must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{where} must be finite, got {value!r}")
+    elif kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string, got {value!r}")
+    meta = f.metadata
+    if "choices" in meta and value not in meta["choices"]:
+        raise ConfigError(f"{where} must be one of {list(meta['choices'])}, got {value!r}")
+    low, high = meta.get("low"), meta.get("high")
+    if low is not None and (value < low or (meta.get("low_open") and value == low)):
+        op = ">" if meta.get("low_open") else ">="
+        raise ConfigError(f"{where} must be {op} {low}, got {value!r}")
+    if high is not None and value > high:
+        raise ConfigError(f"{where} must be <= {high}, got {value!r}")
+    return value
+
+
+def _section(name: str, data: Any, source: str) -> Any:
+    cls = _SECTION_TYPES[name]
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: [{name}] must be a table, got {type(data).__name__}")
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ConfigError(f"{source}: unknown key(s) {unknown} in [{name}]; known: {sorted(known)}")
+    values = {k: _check_value(f"{source}: {name}.{k}", known[k], v) for k, v in data.items()}
+    return cls(**values)
+
+
+def config_from_dict(data: dict[str, Any], *, source: str = "flight config") -> FlightConfig:
+    """Build a validated :class:`FlightConfig` from parsed TOML (``{section: {key: value}}``).
+
+    Raises:
+        ConfigError: an unknown section or key, a wrong type or an out-of-range value.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a table of sections, got {type(data).__name__}")
+    unknown = sorted(set(data) - set(_SECTION_TYPES))
+    if unknown:
+        raise ConfigError(f"{source}: unknown section(s) {unknown}; known: {sorted(_SECTION_TYPES)}")
+    return FlightConfig(**{name: _section(name, value, source) for name, value in data.items()})
+
+
+def load_config(path: Path | str | None) -> FlightConfig:
+    """Read ``flight.toml`` (None: the defaults).
+
+    Raises:
+        ConfigError: the file is missing, unreadable, not TOML, or fails validation.
+    """
+    if path is None:
+        return FlightConfig()
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read config file {path}: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {path} is not valid TOML: {exc}") from None
+    return config_from_dict(data, source=str(path))
+
+
+def replace(config: FlightConfig, **sections: dict[str, Any]) -> FlightConfig:
+    """A copy of ``config`` with some keys changed, validated like the file: ``replace(c, decision={...})``.
+
+    Raises:
+        ConfigError: as :func:`config_from_dict`.
+    """
+    merged = config.to_dict()
+    for name, values in sections.items():
+        if name not in merged:
+            raise ConfigError(f"unknown section {name!r}; known: {sorted(merged)}")
+        merged[name] = {**merged[name], **values}
+    return config_from_dict(merged, source="config override")
