@@ -343,3 +343,18 @@ def test_every_error_is_an_eomarl_error_with_a_code():
     assert len(set(codes)) == len(codes)
     for e in errors:
         assert issubclass(e, EomarlError)
+
+
+def test_a_flight_process_loads_and_decides_without_torch(exported):
+    import subprocess
+    import sys
+
+    script = ("import sys, numpy as np; from flight.policy import load_bundle; "
+              f"p = load_bundle({str(exported[0])!r}, 0); "
+              "a, _ = p.decide(np.zeros(22, np.float32), np.ones(7, bool)); "
+              "print(a, sorted(m for m in ('torch', 'onnx', 'sim', 'ground', 'pydantic') if m in sys.modules))")
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=root, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    action, loaded = proc.stdout.split(" ", 1)
+    assert 0 <= int(action) < 7 and loaded.strip() == "[]"
