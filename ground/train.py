@@ -233,6 +233,13 @@ class Trainer:
             **stats,
         }
         if self.run_dir is not None:
+            if self.logger is None:
+                self.logger = RunLogger(
+                    self.run_dir,
+                    resume_update=(self.update - 1) or None,
+                    resume_env_steps=self.env_steps - self.cfg.batch_env_steps,
+                    tensorboard=self.tensorboard,
+                )
             self.logger.log(row)  # before the checkpoint: a resume drops rows newer than it
             if len(self.recent) >= BEST_MIN_EPISODES and self.recent_return > self.best_return:
                 self.best_return = self.recent_return
@@ -249,27 +256,25 @@ class Trainer:
     def recent_return(self) -> float:
         return _mean([e.ret for e in self.recent])
 
-    def fit(self, max_updates: int | None = None) -> TrainResult:
-        """Train until the step budget is spent (or ``max_updates`` more updates)."""
-        if self.run_dir is not None and self.logger is None:
-            self.logger = RunLogger(
-                self.run_dir,
-                resume_update=self.update if self.update else None,
-                resume_env_steps=self.env_steps,
-                tensorboard=self.tensorboard,
-            )
+    def fit(self, max_updates: int | None = None, time_limit_s: float | None = None) -> TrainResult:
+        """Train until the step budget is spent, or ``max_updates`` more updates, or ``time_limit_s``.
+
+        Stopping early (either limit) leaves the run resumable from its last checkpoint;
+        call :meth:`save` first to checkpoint the exact stopping point.
+        """
         target = self.num_updates if max_updates is None else min(self.num_updates, self.update + max_updates)
         row: dict = {}
         bar = _ProgressBar(self) if self.show_progress else None
+        deadline = math.inf if time_limit_s is None else time.perf_counter() + time_limit_s
         try:
-            while self.update < target:
+            while self.update < target and time.perf_counter() < deadline:
                 row = self.train_one()
                 if bar is not None:
                     bar.advance(row)
         finally:
             if bar is not None:
                 bar.stop()
-            if self.logger is not None and (self.done or max_updates is not None):
+            if self.logger is not None:
                 self.logger.close()
                 self.logger = None
         result = TrainResult(
@@ -414,12 +419,13 @@ def train(
         raise ckpt.CheckpointError(
             f"{run_dir} already holds a run; continue it with --resume {run_dir} or choose another --out"
         )
-    if force and run_dir.exists():
+    if run_dir.exists():  # forced, or a run that died before its first checkpoint: start clean
         for name in (ckpt.METRICS_FILE, ckpt.SUMMARY_FILE):
             (run_dir / name).unlink(missing_ok=True)
         for sub in (ckpt.CHECKPOINT_DIR, ckpt.TB_DIR):
             for f in (run_dir / sub).glob("*") if (run_dir / sub).exists() else []:
-                f.unlink()
+                if f.is_file():
+                    f.unlink()
     trainer = Trainer(run, run_dir, progress=progress, tensorboard=tensorboard)
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt.atomic_write_text(run_dir / ckpt.CONFIG_FILE, json.dumps(run.model_dump(mode="json"), indent=2))
