@@ -7,6 +7,7 @@ the flight loader refuses) is printed as one red line and exits with status 2.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import typer
@@ -15,7 +16,7 @@ from rich.table import Table
 
 from interfaces.errors import EomarlError
 
-console = Console(highlight=False)
+console = Console(highlight=False, width=None if sys.stdout.isatty() else 140)
 
 
 def _fail(exc: Exception) -> None:
@@ -42,7 +43,7 @@ def export_command(
     m = result.manifest
     table = Table(title=f"policy bundle {result.out}", show_header=True)
     for col in ("file", "satellites", "KiB", "sha256", "max |Δlogit|", "greedy mismatches"):
-        table.add_column(col, justify="left" if col in ("file", "sha256") else "right")
+        table.add_column(col, justify="left" if col in ("file", "sha256") else "right", no_wrap=True)
     for report in result.parity:
         entry = result.files[report.file]
         table.add_row(report.file, ",".join(map(str, report.satellites)), f"{entry['bytes'] / 1024:.1f}",
