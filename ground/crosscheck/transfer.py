@@ -1,0 +1,128 @@
+"""Policy transfer: run a policy in our simulator and in BSK-RL on the *same* episodes.
+
+Episode ``e`` uses seed ``seed + e``: our :class:`sim.core.VectorConstellation` draws the
+targets and initial state, and the BSK-RL env built by :mod:`ground.crosscheck.bsk_env` is
+reset into that very episode. In BSK-RL every satellite's observation is built by the
+:mod:`ground.crosscheck.adapter` (BSK-RL state -> our telemetry -> ``interfaces`` encoder),
+so a policy sees the same kind of input in both simulators; its action index is passed to
+BSK-RL unchanged (``act.Image(K)``, ``Downlink``, ``Desat``, ``Charge`` in our order).
+
+Policies: ``random`` and ``greedy`` (:mod:`interfaces.baselines`) and policy bundles
+(``flight.policy.load_bundle``, one per-satellite actor each). Statistics per episode:
+return (team reward, failure penalties included), unique captures, failed satellites and
+decisions. Both episodes end at the first failure (``team_terminates_on_failure``) or the
+time limit.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from interfaces.baselines import greedy_actions, random_actions
+from interfaces.observation import action_mask, encode, get_spec
+from sim.config import ConfigError
+from sim.scenarios import get_scenario
+
+PolicyFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""(obs (N, obs_dim), mask (N, A)) -> actions (N,)."""
+
+STAT_KEYS = ("return", "unique_captures", "failures", "steps")
+
+
+def make_policy(name: str, spec, n: int, seed: int = 0, bundle: Path | None = None) -> PolicyFn:
+    """``random`` | ``greedy`` | ``bundle`` (needs ``bundle``: a policy-bundle directory)."""
+    if name == "random":
+        rng = np.random.default_rng(seed)
+        return lambda obs, mask: random_actions(mask, rng)
+    if name == "greedy":
+        return lambda obs, mask: greedy_actions(obs, mask, spec)
+    if name == "bundle":
+        if bundle is None:
+            raise ConfigError("policy 'bundle' needs --bundle DIR")
+        from flight.policy import load_bundle
+
+        actors = [load_bundle(bundle, sat_id=i) for i in range(n)]
+        if actors[0].spec.hash != spec.hash:
+            raise ConfigError(f"bundle {bundle} was trained on observation spec {actors[0].spec.name!r}, "
+                              f"the scenario uses {spec.name!r}")
+
+        def act(obs, mask):
+            return np.array([int(actors[i].decide(np.asarray(obs[i], np.float32), np.asarray(mask[i], bool))[0])
+                             for i in range(n)], dtype=np.int64)
+
+        return act
+    raise ConfigError(f"unknown policy {name!r}; use random, greedy or bundle")
+
+
+def run_ours(env, policy: PolicyFn) -> dict[str, float]:
+    """One episode of env 0 (already reset) of a :class:`VectorConstellation` without autoreset."""
+    obs, mask = env.observe(), env.action_masks()
+    while True:
+        actions = policy(obs[0], mask[0])
+        obs, _, term, trunc, info = env.step(actions[None])
+        mask = info["action_mask"]
+        if term[0] or trunc[0]:
+            ep = info["episode"]
+            return {key: float(ep[key][0]) for key in STAT_KEYS}
+
+
+def run_bsk(bsk, policy: PolicyFn, k: int, spec) -> dict[str, float]:
+    """One episode of the (already reset) BSK-RL env, observations through our adapter."""
+    from ground.crosscheck.adapter import satellite_telemetry, stack_telemetry
+
+    env = bsk.env
+    sats = bsk.satellites
+    total, steps = 0.0, 0
+    while True:
+        tel = stack_telemetry([satellite_telemetry(s, env, k) for s in sats])
+        obs, mask = encode(tel, spec), action_mask(tel)
+        actions = policy(obs, mask)
+        live = set(env.agents)
+        _, reward, term, trunc, _ = env.step({s.name: int(actions[i]) for i, s in enumerate(sats) if s.name in live})
+        total += float(sum(reward.values()))
+        steps += 1
+        if any(term.values()) or any(trunc.values()) or not env.agents:
+            break
+    return {"return": total, "unique_captures": float(len(env.rewarder.data.imaged)),
+            "failures": float(sum(not s.is_alive() for s in sats)), "steps": float(steps)}
+
+
+def run_transfer(scenario: str, policies: list[str], episodes: int, seed: int = 0, bundle: Path | None = None,
+                 progress: Callable[[str], None] | None = None) -> list[dict]:
+    """Rows {scenario, policy, episodes, seed, ours: {stat: [per episode]}, bsk: {...}, wall_s}."""
+    from ground.crosscheck.bsk_env import EpisodeDraw, build_env
+    from sim.core import VectorConstellation
+
+    cfg = get_scenario(scenario)
+    spec = get_spec(cfg.observation, cfg.k)
+    probe = VectorConstellation(cfg, num_envs=1, seed=seed, autoreset=False)
+    bsk = build_env(cfg, probe.orbits)
+    rows = []
+    for name in policies:
+        row = {"scenario": cfg.name, "policy": name if name != "bundle" else f"bundle:{Path(bundle).name}",
+               "episodes": episodes, "seed": seed, "ours": {k: [] for k in STAT_KEYS},
+               "bsk": {k: [] for k in STAT_KEYS}, "wall_s": {"ours": 0.0, "bsk": 0.0}}
+        for e in range(episodes):
+            ep_seed = seed + e
+            t0 = time.time()
+            env = VectorConstellation(cfg, num_envs=1, seed=ep_seed, autoreset=False)
+            draw = EpisodeDraw.from_sim(env, 0, seed=ep_seed)
+            res_o = run_ours(env, make_policy(name, spec, env.n, seed=ep_seed, bundle=bundle))
+            t1 = time.time()
+            bsk.reset(draw)
+            res_b = run_bsk(bsk, make_policy(name, spec, env.n, seed=ep_seed, bundle=bundle), cfg.k, spec)
+            t2 = time.time()
+            row["wall_s"]["ours"] += t1 - t0
+            row["wall_s"]["bsk"] += t2 - t1
+            for key in STAT_KEYS:
+                row["ours"][key].append(res_o[key])
+                row["bsk"][key].append(res_b[key])
+            if progress is not None:
+                progress(f"{cfg.name} {row['policy']} episode {e + 1}/{episodes}: return ours {res_o['return']:.1f}"
+                         f" / BSK {res_b['return']:.1f} ({t2 - t1:.0f} s in BSK-RL)")
+        rows.append(row)
+    return rows
