@@ -54,8 +54,10 @@ def _meta() -> dict:
         except PackageNotFoundError:
             return "absent"
 
-    return {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "bsk": v("bsk"), "bsk-rl": v("bsk-rl"),
-            "python": platform.python_version(), "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cpus"}
+    return {"date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "bsk": v("bsk"),
+            "bsk-rl": v("bsk-rl"),
+            "python": platform.python_version(),
+            "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cpus"}
 
 
 @crosscheck_app.command("setup")

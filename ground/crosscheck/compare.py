@@ -40,6 +40,9 @@ TOLERANCES: dict[str, float] = {
     # Images taken under the script (slot-0 captures): slew/settle timing and step boundaries
     # differ slightly; 10 % of the count.
     "capture_count_rel": 0.10,
+    # Stored data: the same captures (0.5 Gbit each) plus downlink at 4.3 Mbit/s inside station
+    # windows whose edges differ by seconds: 20 images' worth.
+    "storage_max_gbit": 10.0,
 }
 
 
@@ -183,6 +186,7 @@ def check_tolerances(summary: dict, tol: dict[str, float] = TOLERANCES) -> list[
     st = summary["storage"]
     rel = abs(st["images_ours"] - st["images_bsk"]) / max(st["images_bsk"], 1)
     over("capture count relative difference", rel, tol["capture_count_rel"])
+    over("storage max error [Gbit]", st["max_abs_bits"] / 1e9, tol["storage_max_gbit"])
     return bad
 
 

@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 
+from ground.crosscheck import compare
 from interfaces.actions import Action
 from interfaces.observation import action_mask
 from sim.access import point_windows
@@ -31,8 +32,6 @@ from sim.config import ScenarioConfig
 from sim.orbit import central_angle_rad, eci_state
 from sim.scenarios import get_scenario
 from sim.stations import BSK_STATIONS, station_unit_vectors
-
-from ground.crosscheck import compare
 
 SCRIPT_PHASES_S = (1800.0, 5400.0, 6000.0)
 """Script phases: charge until 1800 s, capture until 5400 s, desaturate until 6000 s, then
@@ -76,8 +75,9 @@ def _our_windows(env) -> tuple[list, list, list]:
     lam = central_angle_rad(env.orbits.a_m[0], math.radians(env.config.station_min_elevation_deg))
     gs = point_windows(env._params, station_unit_vectors()[None], np.zeros(n, dtype=np.int64),
                        float(np.cos(lam)), 0.0, dur)
-    sw = [((int(r), BSK_STATIONS[int(p)][0]), o, c) for r, p, o, c in zip(gs.row, gs.point, gs.open_s, gs.close_s)]
-    ecl = [(i, s, e) for i in range(n) for s, e in zip(env.ecl_start[i], env.ecl_end[i]) if np.isfinite(s)]
+    sw = [((int(r), BSK_STATIONS[int(p)][0]), o, c)
+          for r, p, o, c in zip(gs.row, gs.point, gs.open_s, gs.close_s, strict=True)]
+    ecl = [(i, s, e) for i in range(n) for s, e in zip(env.ecl_start[i], env.ecl_end[i], strict=True) if np.isfinite(s)]
     return tw, sw, ecl
 
 
@@ -154,16 +154,20 @@ def run_physics(scenario: str, seed: int = 0, num_targets: int | None = None) ->
     # --- the scripted run, both simulators
     def run_ours():
         rec = {"t": [0.0], "battery": [ours.battery_j[0].copy()], "storage": [ours.storage_bits[0].copy()]}
+        captures = 0
         while True:
             mask = ours.action_masks()[0]
             t = float(ours.t[0])
             act = np.array([[script_action(t, mask[i], k) for i in range(n)]])
-            _, _, term, trunc, _ = ours.step(act)
+            _, _, term, trunc, info = ours.step(act)
+            captures += int(info["captured"].sum())
             rec["t"].append(float(ours.t[0]))
             rec["battery"].append(ours.battery_j[0].copy())
             rec["storage"].append(ours.storage_bits[0].copy())
             if term[0] or trunc[0]:
-                return {key: np.array(v) for key, v in rec.items()}
+                out = {key: np.array(v) for key, v in rec.items()}
+                out["images"] = captures
+                return out
 
     def run_bsk():
         from ground.crosscheck.adapter import satellite_telemetry
@@ -182,7 +186,7 @@ def run_physics(scenario: str, seed: int = 0, num_targets: int | None = None) ->
         steps = 0
         while True:
             actions = {}
-            for i, s in enumerate(sats):
+            for s in sats:
                 if s.name in env.agents:
                     tel = satellite_telemetry(s, env, k)
                     actions[s.name] = script_action(float(tel.mission_time_s), action_mask(tel), k)
@@ -192,6 +196,7 @@ def run_physics(scenario: str, seed: int = 0, num_targets: int | None = None) ->
             if any(term.values()) or any(trunc.values()) or not env.agents:
                 out = {key: np.array(v, dtype=np.float64) for key, v in rec.items()}
                 out["steps"] = steps
+                out["images"] = int(sum(s.imaged for s in sats))  # BSK-RL's image events
                 return out
 
     t0 = time.time()
@@ -212,13 +217,9 @@ def run_physics(scenario: str, seed: int = 0, num_targets: int | None = None) ->
     d_bat = (bat_o - bat_b) / 3600.0
     d_sto = sto_o - sto_b
 
-    def images(rec):  # storage increments of one image or more count as captures
-        inc = np.diff(rec["storage"], axis=0)
-        return int(np.round(np.clip(inc, 0, None) / image_bits).sum())
-
     bounds = (0.0, *SCRIPT_PHASES_S, float(grid[-1]))
     phase_err = {}
-    for name, a, b in zip(SCRIPT_PHASE_NAMES, bounds[:-1], bounds[1:]):
+    for name, a, b in zip(SCRIPT_PHASE_NAMES, bounds[:-1], bounds[1:], strict=True):
         ia, ib = np.searchsorted(grid, [a, b - 1e-9])
         ib = min(ib, len(grid) - 1)
         gain_o = (bat_o[ib] - bat_o[ia]) / 3600.0
@@ -245,7 +246,7 @@ def run_physics(scenario: str, seed: int = 0, num_targets: int | None = None) ->
                     "rms_wh": float(np.sqrt(np.mean(d_bat**2))), "phases": phase_err},
         "storage": {"max_abs_bits": float(np.abs(d_sto).max()), "final_bits": float(d_sto[-1].mean()),
                     "max_abs_images": float(np.abs(d_sto).max() / image_bits),
-                    "images_ours": images(ro), "images_bsk": images(rb)},
+                    "images_ours": ro["images"], "images_bsk": rb["images"]},
         "steps": {"ours": int(len(ro["t"]) - 1), "bsk": int(rb["steps"])},
         "wall_s": {"total": time.time() - wall0, "bsk_script": bsk_script_s},
     }

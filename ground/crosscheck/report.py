@@ -52,7 +52,7 @@ def plot_physics(results: dict[str, dict], path: Path) -> None:
 
     fig, ax = plt.subplots(2, 2, figsize=(12, 8))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for c, (name, r) in zip(colors, results.items()):
+    for c, (name, r) in zip(colors * 3, results.items(), strict=False):
         s = r["series"]
         t = np.asarray(s["pos_t"], float)
         ax[0, 0].plot(t, np.asarray(s["pos_err_km"], float), color=c, label=f"{name}: |Δr|")

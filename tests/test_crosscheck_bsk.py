@@ -1,0 +1,73 @@
+"""Live cross-checks against Basilisk / BSK-RL: skipped unless ``bsk`` and ``bsk-rl`` are installed
+(``make crosscheck`` runs them in .venv-bsk). Short: one satellite, few targets (~30 s)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ground.crosscheck.offline import bsk_available
+
+pytestmark = pytest.mark.skipif(not bsk_available(), reason="Basilisk / BSK-RL not installed (make crosscheck)")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _offline():
+    from ground.crosscheck.offline import activate
+
+    activate()  # before anything imports bsk_rl
+
+
+def test_offline_cache_serves_every_support_file():
+    from Basilisk.utilities.supportDataTools.dataFetcher import DataFile, get_path
+
+    for f in (DataFile.EphemerisData.de430, DataFile.EphemerisData.naif0012, DataFile.EphemerisData.pck00010,
+              DataFile.EphemerisData.de_403_masses, DataFile.LocalGravData.GGM03S):
+        assert get_path(f).exists()
+
+
+def test_adapter_observation_matches_ours_at_reset():
+    from ground.crosscheck.adapter import satellite_telemetry, stack_telemetry
+    from ground.crosscheck.bsk_env import EpisodeDraw, build_env
+    from interfaces.observation import encode
+    from sim.core import VectorConstellation
+    from sim.scenarios import get_scenario
+
+    cfg = get_scenario("cluster").model_copy(update={"num_targets": 300})
+    ours = VectorConstellation(cfg, num_envs=1, seed=2, autoreset=False)
+    bsk = build_env(cfg, ours.orbits)
+    bsk.reset(EpisodeDraw.from_sim(ours, 0, seed=2))
+    tel = stack_telemetry([satellite_telemetry(s, bsk.env, cfg.k) for s in bsk.satellites])
+    mine = ours.telemetry()
+    # identical initial state and orbit
+    assert np.allclose(tel.battery_charge_j, mine.battery_charge_j[0])
+    assert np.allclose(tel.storage_bits, mine.storage_bits[0])
+    r0 = np.array([s.dynamics.r_BN_N for s in bsk.satellites])
+    from sim.orbit import eci_state
+
+    assert np.abs(r0 - eci_state(ours._params, np.zeros(1))[0]).max() < 1.0  # metres
+    # the same upcoming targets (ids) and window closes within tens of seconds
+    same = tel.target_id[:, :2] == mine.target_id[0, :, :2]
+    assert same.mean() >= 0.75
+    close_err = np.abs(tel.target_close_s - mine.target_close_s[0])[tel.target_id == mine.target_id[0]]
+    assert close_err.size and np.median(close_err) < 15.0
+    obs = encode(tel, ours.spec)
+    assert obs.shape == (4, ours.obs_dim) and np.isfinite(obs).all()
+
+
+def test_short_physics_run_is_within_tolerance():
+    from ground.crosscheck.physics import run_physics
+
+    res = run_physics("single", seed=1, num_targets=300)
+    s = res["summary"]
+    assert not s["violations"], s["violations"]
+    assert s["target_windows"]["matched"] > 20
+
+
+def test_short_transfer_greedy_single():
+    from ground.crosscheck.transfer import run_transfer
+
+    rows = run_transfer("single", ["greedy"], episodes=1, seed=3)
+    r = rows[0]
+    ours, bsk = r["ours"]["return"][0], r["bsk"]["return"][0]
+    assert bsk > 0 and abs(ours - bsk) <= 0.25 * bsk
