@@ -1,0 +1,245 @@
+"""The SITL mission: the simulator here, one ``eomarl-flight`` OS process per satellite, signed
+MAVLink 2 on 127.0.0.1 between them, lockstep decisions.
+
+Per decision the simulator sends every live satellite its telemetry snapshot (the protocol of
+:mod:`flight.runtime`), waits for each one's TASK_COMMAND (re-sending the snapshot every
+``resend_s``) up to ``decision_timeout_s``, acknowledges it, then advances the simulation. A
+satellite whose command never arrives counts a *missed decision* and keeps its safe behaviour
+(charge). ``realtime=X`` paces simulated time at X times the wall clock.
+
+Everything started is stopped on completion, error or Ctrl-C (``finally``): flight processes
+get SIGTERM (then SIGKILL), sockets are closed.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import select
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flight.peer import SIM_COMPONENT_ID, SIM_SYSTEM_ID
+from ground.sitl.driver import EpisodeRecord, run_episodes
+from ground.sitl.faults import FaultSpec
+from ground.sitl.link import FaultyPeer
+from ground.sitl.processes import FlightProcess, free_udp_port
+from interfaces.actions import Action
+from interfaces.errors import EomarlError
+from interfaces.mavlink import codec
+from interfaces.mavlink.signing import MavLink2Endpoint, load_key, udp_socket, write_key_file
+from sim import get_scenario
+
+
+class SitlError(EomarlError, RuntimeError):
+    """The mission could not be run (a flight process did not come up, bad arguments, ...)."""
+
+
+@dataclass
+class SitlOptions:
+    """How to run a mission (times in s)."""
+
+    bundle: Path | None = None
+    rule_policy: str | None = None
+    decision_timeout_s: float = 2.0
+    resend_s: float = 0.05
+    startup_timeout_s: float = 20.0
+    realtime: float | None = None
+    faults: FaultSpec = field(default_factory=FaultSpec)
+    fault_seed: int = 0
+
+
+@dataclass
+class SitlResult:
+    episodes: list[EpisodeRecord]
+    health: dict[int, codec.HealthReport]
+    link_counters: dict[int, dict]
+    fault_counters: dict[int, dict]
+    restarts: dict[int, int]
+    forged_sent: int
+    forged_rejected_by_sim: int
+    forged_accepted_by_sim: int
+    exit_codes: dict[int, int | None]
+    pids: list[int]
+    ports: list[int]
+    wall_s: float
+    decisions: int
+    event_logs: dict[int, Path]
+
+
+def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOptions) -> SitlResult:
+    """Run the whole mission; see the module docstring."""
+    cfg = get_scenario(scenario)
+    n = cfg.num_satellites
+    if (options.bundle is None) == (options.rule_policy is None):
+        raise SitlError("give exactly one of a policy bundle or a rule policy")
+    for kill in options.faults.kills:
+        if not 0 <= kill.sat_id < n:
+            raise SitlError(f"fault kill=sat-{kill.sat_id}: the scenario has satellites 0..{n - 1}")
+    run_dir = out / "sitl"
+    for sub in ("keys", "state", "logs"):
+        (run_dir / sub).mkdir(parents=True, exist_ok=True)
+    policy_args = (["--bundle", str(options.bundle)] if options.bundle is not None
+                   else ["--rule-policy", options.rule_policy, "--spec", cfg.observation])
+    procs: list[FlightProcess] = []
+    peers: list[FaultyPeer] = []
+    rng = np.random.default_rng(options.fault_seed)
+    t_start = time.perf_counter()
+    forged = {"sent": 0, "rejected": 0, "accepted": 0}
+    kills_pending = sorted(options.faults.kills, key=lambda k: k.mission_time_s)
+    try:
+        for i in range(n):
+            key_file = run_dir / "keys" / f"sat-{i}.key"
+            if key_file.exists():
+                key_file.unlink()
+            write_key_file(key_file)
+            state = run_dir / "state" / f"sat-{i}.state"
+            for stale in state.parent.glob(f"sat-{i}.state*"):
+                stale.unlink()  # a fresh mission needs fresh state files (flight.runtime protocol)
+            proc = FlightProcess(i, free_udp_port(), key_file, state, run_dir / "logs" / f"sat-{i}.events.jsonl",
+                                 run_dir / "logs" / f"sat-{i}.stderr.log", policy_args)
+            if proc.event_log.exists():
+                proc.event_log.unlink()
+            proc.start()
+            procs.append(proc)
+            peers.append(FaultyPeer(load_key(key_file), ("127.0.0.1", proc.port), sat_id=i, faults=options.faults,
+                                    rng=np.random.default_rng(rng.integers(2**63)), k=cfg.k))
+        for proc, peer in zip(procs, peers, strict=True):
+            _wait_ready(proc, peer, options.startup_timeout_s)
+
+        forge_at = set()
+        if options.faults.forge:
+            forge_at = {int(x) for x in np.linspace(2, 40, options.faults.forge)}
+        charge = Action.CHARGE.index(cfg.k)
+        pace = {"wall0": time.perf_counter()}
+
+        def decide(tels, seq, now_s):
+            while kills_pending and now_s >= kills_pending[0].mission_time_s:
+                kill = kills_pending.pop(0)
+                procs[kill.sat_id].restart()
+                _wait_ready(procs[kill.sat_id], peers[kill.sat_id], options.startup_timeout_s)
+            if options.realtime:
+                target = pace["wall0"] + now_s / options.realtime
+                while time.perf_counter() < target:
+                    for p in peers:
+                        p.poll(min(0.05, max(0.0, target - time.perf_counter())))
+            if seq in forge_at:
+                _forge(peers, seq, cfg.k, forged)
+            actions = np.full(n, charge, dtype=np.int64)
+            missed = np.ones(n, dtype=bool)
+            for i, tel in enumerate(tels):
+                peers[i].send_snapshot(tel, seq)
+            pending = set(range(n))
+            deadline = time.perf_counter() + options.decision_timeout_s
+            next_resend = time.perf_counter() + options.resend_s
+            while pending:
+                now = time.perf_counter()
+                if now >= deadline:
+                    break
+                if now >= next_resend:
+                    for i in pending:
+                        peers[i].send_snapshot(tels[i], seq)
+                    next_resend = now + options.resend_s
+                ready = select.select([peers[i].sock for i in pending], [], [], min(0.005, deadline - now))[0]
+                for i in list(pending):
+                    if peers[i].sock in ready or peers[i].in_pipe.next_release_s is not None:
+                        peers[i].poll(0.0)
+                    else:
+                        peers[i].pump()
+                    cmd = peers[i].command_for(seq)
+                    if cmd is not None:
+                        actions[i] = cmd.action
+                        missed[i] = False
+                        pending.discard(i)
+            for p in peers:
+                p.pump()
+            return actions, missed
+
+        records = run_episodes(cfg, seed, episodes, decide)
+        # let the last ACKs and a final housekeeping round arrive
+        end = time.perf_counter() + 1.2
+        while time.perf_counter() < end:
+            for p in peers:
+                p.poll(0.05)
+        health = {p.sat_id: p.health[-1] for p in peers if p.health}
+        decisions = sum(len(r.actions) for r in records)
+    finally:
+        codes = {p.sat_id: p.stop() for p in procs}
+        for peer in peers:
+            peer.close()
+    return SitlResult(
+        episodes=records, health=health,
+        link_counters={p.sat_id: _counters(p.endpoint.counters) for p in peers},
+        fault_counters={p.sat_id: {"to_flight": vars(p.out_pipe.counters), "from_flight": vars(p.in_pipe.counters)}
+                        for p in peers},
+        restarts={p.sat_id: p.restarts for p in procs}, forged_sent=forged["sent"],
+        forged_rejected_by_sim=forged["rejected"], forged_accepted_by_sim=forged["accepted"], exit_codes=codes,
+        pids=[pid for p in procs for pid in p.pids], ports=[p.port for p in procs],
+        wall_s=time.perf_counter() - t_start, decisions=decisions, event_logs={p.sat_id: p.event_log for p in procs},
+    )
+
+
+def _counters(c) -> dict:
+    return {k: getattr(c, k) for k in ("sent", "accepted", "unsigned", "bad_signature", "replay", "malformed",
+                                       "unknown_id")}
+
+
+def _wait_ready(proc: FlightProcess, peer: FaultyPeer, timeout_s: float) -> None:
+    deadline = time.perf_counter() + timeout_s
+    while time.perf_counter() < deadline:
+        if not proc.alive():
+            log = proc.stderr_log.read_text(errors="replace")[-2000:] if proc.stderr_log.exists() else ""
+            raise SitlError(f"flight process of sat {proc.sat_id} exited with {proc.proc.returncode}:\n{log}")
+        seen = len(peer.heartbeats)
+        peer.heartbeat()
+        if peer.wait_for(lambda s=seen: len(peer.heartbeats) > s, 0.2):
+            return
+    raise SitlError(f"flight process of sat {proc.sat_id} did not answer within {timeout_s:g} s")
+
+
+def _forge(peers: list[FaultyPeer], seq: int, k: int, forged: dict) -> None:
+    """A third party with the wrong key sends a TASK_COMMAND to the simulator's link of satellite 0
+    and a snapshot-sized command to the satellite itself; signing must reject both."""
+    sock = udp_socket(("127.0.0.1", 0))
+    peer = peers[0]
+    try:
+        attacker = MavLink2Endpoint(secrets.token_bytes(32), src_system=1, src_component=191, link_id=0, sock=sock)
+        cmd = codec.task_command_message(codec.TaskCommand(peer.sat_id, seq, 0, -1), k=k,
+                                         target_system=SIM_SYSTEM_ID, target_component=SIM_COMPONENT_ID)
+        before = peer.endpoint.counters.bad_signature
+        commands_before = len(peer.commands)
+        attacker.send_bytes(attacker.pack(cmd), peer.address)
+        attacker.send_bytes(attacker.pack(cmd), peer.flight)
+        forged["sent"] += 1
+        deadline = time.perf_counter() + 0.2
+        while peer.endpoint.counters.bad_signature == before and time.perf_counter() < deadline:
+            peer.poll(0.01)
+        forged["rejected"] += int(peer.endpoint.counters.bad_signature > before)
+        forged["accepted"] += sum(c.decision_seq == seq for c, _ in peer.commands[commands_before:])  # must be 0
+    finally:
+        sock.close()
+
+
+def port_is_free(port: int) -> bool:
+    """True when nothing holds UDP ``port`` on 127.0.0.1 (no stuck ports after a mission)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
