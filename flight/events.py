@@ -72,6 +72,9 @@ class EventId(enum.IntEnum):
     """A decision_seq already answered (duplicate) or older (out of order); arg = decision_seq."""
     WRONG_SATELLITE = 35
     """Telemetry for another satellite; arg = its sat_id."""
+    EPOCH_RESET = 36
+    """A new decision arrived under an epoch not newer than the last: the sender restarted its
+    epoch counter, the assembler starts over; arg = the new epoch."""
     POLICY_FAULT = 40
     """The policy raised, returned NaN or an invalid action."""
     POLICY_OVERRUN = 41
@@ -112,6 +115,7 @@ SEVERITY: dict[EventId, Severity] = {
     EventId.LINK_LOST: Severity.WARNING,
     EventId.SEQ_REJECTED: Severity.NOTICE,
     EventId.WRONG_SATELLITE: Severity.WARNING,
+    EventId.EPOCH_RESET: Severity.NOTICE,
     EventId.POLICY_FAULT: Severity.ERROR,
     EventId.POLICY_OVERRUN: Severity.WARNING,
     EventId.DECISION_OVERRUN: Severity.NOTICE,

@@ -96,6 +96,8 @@ class RuntimeCounters:
     incomplete_opportunities, assembler_stale)."""
     seq_rejected: Counter = field(default_factory=Counter)
     """Decision requests refused, by reason (duplicate, out_of_order)."""
+    epoch_resets: int = 0
+    """Times the sender restarted its epoch counter (assembler reset)."""
     decision_gaps: int = 0
     """decision_seq values skipped (the peer moved on without our answer)."""
     commands_sent: int = 0

@@ -123,6 +123,7 @@ from interfaces.mavlink.signing import (
     wall_timestamp,
 )
 from interfaces.observation import ObservationSpec, action_mask, encode
+from interfaces.telemetry import SatelliteTelemetry
 
 _U32 = 1 << 32
 _MAX_REQUESTS = 16
@@ -192,6 +193,9 @@ class FlightRuntime:
         clock: monotonic clock [s] for budgets and timers.
         wall: Unix wall clock [s] (telemetry age, event time stamps).
         environ: environment for the systemd watchdog (None: ``os.environ``).
+        on_decision: called after every command is sent with ``(decision_seq, telemetry, verdict)``;
+            telemetry is None for a safe answer to a snapshot that could not be used (a decision
+            log for tests, replay tools and in-process harnesses).
 
     Raises:
         ConfigError: ids that do not fit MAVLink.
@@ -214,6 +218,7 @@ class FlightRuntime:
         clock: Callable[[], float] = time.perf_counter,
         wall: Callable[[], float] = time.time,
         environ: dict[str, str] | None = None,
+        on_decision: Callable[[int, SatelliteTelemetry | None, Verdict], None] | None = None,
     ) -> None:
         self.config = cfg = config or FlightConfig()
         if isinstance(sat_id, bool) or not isinstance(sat_id, int) or not 0 <= sat_id <= 255:
@@ -258,6 +263,7 @@ class FlightRuntime:
         self.ack_latency = LatencyWindow(cfg.housekeeping.latency_window)
         self.watchdog = Watchdog(environ)
         self._names = action_names(self.spec.k)
+        self.on_decision = on_decision
 
         self.store = StateStore(self.state_path, sat_id, fsync=cfg.files.fsync)
         loaded = self.store.load()
@@ -492,6 +498,7 @@ class FlightRuntime:
     def _on_part(self, msg: mavlink.MAVLink_message, addr: Address, t_rx: float) -> None:
         if msg.get_type() == codec.SAT_STATE and int(msg.sat_id) == self.sat_id:
             self._track_request(msg, addr, t_rx)
+            self._check_epoch_restart(msg)
         try:
             frame = self.assembler.add(msg)
         except TelemetryRejected as exc:
@@ -511,6 +518,22 @@ class FlightRuntime:
             del self._requests[next(iter(self._requests))]
         if self._last_seq is not None and seq == self._last_seq:
             self._resend_last(addr, msg.get_srcSystem(), msg.get_srcComponent(), t_rx, asked=True)
+
+    def _check_epoch_restart(self, msg: mavlink.MAVLink_message) -> None:
+        """A new decision under an old epoch: the sender restarted its epoch counter; start over.
+
+        ``decision_seq`` is the authority on freshness; epochs only group the parts of one
+        snapshot. Without this a restarted simulator would be ignored until its epochs caught up.
+        """
+        epoch, last = int(msg.opportunities_epoch), self.assembler.last_epoch(self.sat_id)
+        if last is None or serial_newer(epoch, last) or self._seq_verdict(int(msg.decision_seq)) is not None:
+            return
+        self.assembler.reset(self.sat_id)
+        self.counters.epoch_resets += 1
+        self.events.emit(
+            EventId.EPOCH_RESET, f"epoch {epoch} after {last} with new decision {msg.decision_seq}: sender restarted",
+            arg=epoch, epoch=epoch, last_epoch=last, decision_seq=int(msg.decision_seq),
+        )  # fmt: skip
 
     def _seq_verdict(self, seq: int) -> str | None:
         """None when ``seq`` may be answered, else the refusal reason."""
@@ -556,7 +579,7 @@ class FlightRuntime:
         self._transitions([self.safe.bad_snapshot(reason)])
         self._command(
             req.decision_seq, self.supervisor.safe_answer(rule), -1, req.addr,
-            req.src_system, req.src_component, t_rx,
+            req.src_system, req.src_component, t_rx, None,
         )  # fmt: skip
 
     def _on_snapshot(self, frame: codec.TelemetryFrame, addr: Address, t_rx: float) -> None:
@@ -614,7 +637,7 @@ class FlightRuntime:
             return "logits contain NaN"
         return None
 
-    def _decide(self, seq: int, tel: Any, req: _Request, addr: Address, t_rx: float) -> None:
+    def _decide(self, seq: int, tel: SatelliteTelemetry, req: _Request, addr: Address, t_rx: float) -> None:
         try:
             obs = encode(tel, self.spec)
             mask = action_mask(tel)
@@ -657,13 +680,13 @@ class FlightRuntime:
             tel, mask, proposed, safe_mode=self.safe.active, no_proposal=no_proposal, obs=obs
         )
         target_id = int(tel.target_id[verdict.action]) if verdict.action < self.spec.k else -1
-        self._command(seq, verdict, target_id, addr, req.src_system, req.src_component, t_rx)
+        self._command(seq, verdict, target_id, addr, req.src_system, req.src_component, t_rx, tel)
 
     # ------------------------------------------------------------------ output
 
     def _command(
         self, seq: int, verdict: Verdict, target_id: int, addr: Address, dst_system: int, dst_component: int,
-        t_rx: float,
+        t_rx: float, tel: SatelliteTelemetry | None,
     ) -> None:  # fmt: skip
         cmd = codec.TaskCommand(self.sat_id, seq, verdict.action, target_id)
         msg = codec.task_command_message(
@@ -713,6 +736,8 @@ class FlightRuntime:
                 detail=verdict.detail,
             )  # fmt: skip
         self._state_dirty = True
+        if self.on_decision is not None:
+            self.on_decision(seq, tel, verdict)
 
     def _action_name(self, action: int) -> str:
         return self._names[action] if 0 <= action < len(self._names) else str(action)
@@ -824,7 +849,9 @@ class FlightRuntime:
             del self._requests[epoch]
             if self._seq_verdict(req.decision_seq) is not None:
                 continue  # a repeat of a decision already answered: nothing is missing
-            missing = next((m for s, e, m in self.assembler.pending() if s == self.sat_id and e == epoch), ())
+            missing = next((m for s, e, m in self.assembler.pending() if s == self.sat_id and e == epoch), None)
+            if missing is None:  # its other parts were dropped (epoch not newer than the last completed)
+                missing = tuple(p for p in codec.TELEMETRY_PARTS if p != codec.SAT_STATE)
             self.counters.telemetry_rejected["incomplete"] += 1
             self.events.emit(
                 EventId.SNAPSHOT_INCOMPLETE,
