@@ -8,8 +8,9 @@ loopback link; :class:`flight.peer.SimPeer` plays the simulator in this process.
   (p50/p99/max, from its STOPPED event: ``decision_latency``) and the simulator-side round
   trip (snapshot sent -> command received), the policy latency, and decisions/s.
 - **throughput**: ``window`` decisions kept in flight (pipelined) for ``seconds``: decisions/s
-  and bus messages/s (6 signed frames per decision: 4 telemetry parts, command, ACK), plus
-  the link-layer ceiling in memory (sign + verify + decode of one SAT_STATE frame).
+  and bus messages/s (6 signed frames per decision: 4 telemetry parts, command, ACK); the
+  receive path alone (signed HEARTBEATs sent as fast as one Python sender can: sent/s and
+  accepted/s); and the link-layer ceiling in memory (sign + verify + decode of one SAT_STATE).
 - **rss**: the flight process's peak RSS (VmHWM) with the rule policy and, when a bundle can
   be exported here (torch + ground.export present), with an ONNX bundle (onnxruntime loaded).
 
@@ -105,6 +106,23 @@ def _pipelined(peer, tels, first_seq: int, seconds: float, window: int) -> tuple
     return done, elapsed, seq
 
 
+def _blast(peer, seconds: float) -> tuple[int, float, int]:
+    """Send signed HEARTBEATs as fast as possible; returns (sent, elapsed, rx_accepted before the blast)."""
+    from interfaces.mavlink.generated import eomarl as mavlink
+
+    n_health = len(peer.health)
+    peer.wait_for(lambda: len(peer.health) > n_health, 3.0)  # a fresh counter reading, then silence
+    before = peer.health[-1].link.accepted
+    hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)
+    sent = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for _ in range(64):
+            peer.endpoint.send(hb)
+        sent += 64
+    return sent, time.perf_counter() - t0, before
+
+
 def _codec_ceiling(n: int) -> float:
     from flight.peer import example_telemetry
     from interfaces.mavlink import codec
@@ -159,12 +177,14 @@ def _one(tmp: Path, key_file: Path, key: bytes, policy_args: list[str], decision
         # last: the runtime's latency window holds the last `decisions` decisions, i.e. these
         rtt, seq = _lockstep(peer, [tels[i % 500] for i in range(decisions)], seq)
         lock_s = float(rtt.sum())
+        blast_sent, blast_s, accepted_before = _blast(peer, seconds)
         rss_kib = _rss_kib(proc.pid)
         rss_now = _rss_kib(proc.pid, "VmRSS")
     finally:
         peer.close()
         stats = _stop_flight(proc, tmp)
     dl, pl = stats["decision_latency"], stats["policy_latency"]
+    blast_accepted = stats["link"]["accepted"] - accepted_before
     return {
         "policy": " ".join(policy_args),
         "decisions": decisions,
@@ -175,6 +195,9 @@ def _one(tmp: Path, key_file: Path, key: bytes, policy_args: list[str], decision
         "lockstep_decisions_per_s": round(decisions / lock_s, 1),
         "pipelined_decisions_per_s": round(done / elapsed, 1),
         "bus_messages_per_s": round(6 * done / elapsed, 1),
+        "receive_only": {"sent_per_s": round(blast_sent / blast_s, 1),
+                         "accepted_per_s": round(blast_accepted / blast_s, 1),
+                         "accepted_fraction": round(blast_accepted / max(blast_sent, 1), 3)},
         "rss_peak_mib": None if rss_kib is None else round(rss_kib / 1024, 1),
         "rss_mib": None if rss_now is None else round(rss_now / 1024, 1),
         "overrides": stats["counters"]["overrides"],
@@ -189,7 +212,8 @@ def run(quick: bool = False) -> dict:
 
     decisions = 1_000 if quick else 10_000
     seconds = 1.0 if quick else 3.0
-    result: dict = {"targets": {"p99_ms": 2.0, "rss_mib": 75.0}}
+    result: dict = {"targets": {"p99_ms": 2.0, "rss_mib": 75.0},
+                    "load_average_before": [round(x, 2) for x in os.getloadavg()]}  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="flight-bench-") as d:
         tmp = Path(d)
         key_file = tmp / "sat-0.key"
@@ -202,6 +226,7 @@ def run(quick: bool = False) -> dict:
             result["onnx_bundle"] = _one(tmp, key_file, key, ["--bundle", str(bundle)], decisions, seconds)
         else:
             result["onnx_bundle"] = None
+    result["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     main = result["onnx_bundle"] or result["rule_policy"]
     result["summary"] = {
         "policy": main["policy"],
@@ -210,6 +235,7 @@ def run(quick: bool = False) -> dict:
         "round_trip_p99_ms": main["round_trip_ms"]["p99_ms"],
         "rss_peak_mib": main["rss_peak_mib"],
         "bus_messages_per_s": main["bus_messages_per_s"],
+        "receive_only_accepted_per_s": main["receive_only"]["accepted_per_s"],
         "meets_p99": main["runtime_latency_ms"]["p99_ms"] < 2.0,
         "meets_rss": main["rss_peak_mib"] is not None and main["rss_peak_mib"] < 75.0,
     }

@@ -1,0 +1,20 @@
+"""The onboard package a satellite runs: numpy, onnxruntime and pymavlink only (plus ``interfaces``).
+
+Telemetry in, supervised commands out, health and events always visible. Components, each
+testable alone:
+
+- :mod:`flight.runtime`    the decision loop, and the simulator-side protocol (read this first)
+- :mod:`flight.supervisor` safety rules and the safe-mode machine
+- :mod:`flight.policy`     verified policy bundles (ONNX) and onboard inference
+- :mod:`flight.rules`      rule policies with the same interface (``--rule-policy greedy``)
+- :mod:`flight.events`     event table, throttling, rotating JSON-lines log
+- :mod:`flight.health`     HEARTBEAT contents, latency statistics, counters, systemd watchdog
+- :mod:`flight.state`      the atomic state file a restarted process resumes from
+- :mod:`flight.config`     ``flight.toml``
+- :mod:`flight.link`       connection strings and housekeeping peers
+- :mod:`flight.peer`       the simulator's end of a link (tests, benchmarks, SITL reference)
+- :mod:`flight.__main__`   ``eomarl-flight`` / ``python -m flight``
+
+Importing ``flight`` imports nothing else: submodules are imported where they are used, so
+a rule-policy process never loads onnxruntime.
+"""

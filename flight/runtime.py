@@ -44,6 +44,7 @@ Simulator -> flight
        assembler drops parts of epochs not newer than the last completed one); one new
        epoch per (re)transmission is simplest. ``OPPORTUNITIES.count`` must equal the
        policy's K (4 for the default spec); fewer slots is an incomplete opportunity set.
+       ``SAT_STATE.mode`` is informational: the runtime's own mode is what HEARTBEAT reports.
     3. EOMARL_COMMAND_ACK for every EOMARL_TASK_COMMAND received, carrying its
        ``decision_seq``: ACCEPTED, or REJECTED with an EOMARL_REJECT_REASON and the action
        executed instead. A TASK_COMMAND repeated for a decision already acknowledged must be
@@ -266,7 +267,11 @@ class FlightRuntime:
         self.on_decision = on_decision
 
         self.store = StateStore(self.state_path, sat_id, fsync=cfg.files.fsync)
-        loaded = self.store.load()
+        try:
+            loaded = self.store.load()
+        except Exception:
+            self.events.close()
+            raise
         st = loaded.state
         self._last_seq: int | None = st.last_decision_seq
         self._last_command: LastCommand | None = st.last_command
