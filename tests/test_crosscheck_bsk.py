@@ -46,11 +46,17 @@ def test_adapter_observation_matches_ours_at_reset():
     from sim.orbit import eci_state
 
     assert np.abs(r0 - eci_state(ours._params, np.zeros(1))[0]).max() < 1.0  # metres
-    # the same upcoming targets (ids) and window closes within tens of seconds
-    same = tel.target_id[:, :2] == mine.target_id[0, :, :2]
-    assert same.mean() >= 0.75
-    close_err = np.abs(tel.target_close_s - mine.target_close_s[0])[tel.target_id == mine.target_id[0]]
-    assert close_err.size and np.median(close_err) < 15.0
+    # the same upcoming targets (ids; a window straddling t = 0 may shift the list by one, BSK-RL
+    # starts its windows at 0) and, per id, window closes within tens of seconds
+    found, close_err = [], []
+    for i in range(4):
+        ours_ids = list(mine.target_id[0, i])
+        for j, tid in enumerate(tel.target_id[i, :3]):
+            found.append(tid in ours_ids)
+            if tid in ours_ids:
+                close_err.append(abs(tel.target_close_s[i, j] - mine.target_close_s[0, i, ours_ids.index(tid)]))
+    assert np.mean(found) >= 0.75
+    assert np.median(close_err) < 15.0
     obs = encode(tel, ours.spec)
     assert obs.shape == (4, ours.obs_dim) and np.isfinite(obs).all()
 
