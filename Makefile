@@ -30,5 +30,7 @@ bench: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/python -m ground.demo
 
+include mk/crosscheck.mk
+
 clean:
 	rm -rf $(VENV) build *.egg-info

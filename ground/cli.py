@@ -97,7 +97,7 @@ def _register_optional() -> None:
     import importlib
 
     for module in ("ground.cli_train", "ground.cli_export", "ground.cli_sitl", "ground.cli_experiment",
-                   "ground.cli_deploy"):
+                   "ground.cli_deploy", "ground.cli_crosscheck"):
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:

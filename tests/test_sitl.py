@@ -114,3 +114,30 @@ def test_ctrl_c_stops_everything(tmp_path):
     out = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
     assert [p for p in out if int(p) != os.getpid()] == []
     assert proc.returncode == 130
+
+
+def test_bundle_mission_matches_in_process(tmp_path):
+    """An exported ONNX bundle decides identically over the bus and in-process."""
+    import torch
+
+    from ground.export import StaticPolicy, export_policy, rollout_observations
+    from ground.nets import Actor
+    from interfaces import DEFAULT_SPEC
+
+    torch.manual_seed(0)
+    actors = []
+    for _ in range(4):
+        a = Actor(DEFAULT_SPEC.obs_dim, DEFAULT_SPEC.n_actions, hidden=(32, 32)).eval()
+        with torch.no_grad():
+            a.head.weight.mul_(300.0)  # decisive logits: no argmax ties
+        actors.append(a)
+    policy = StaticPolicy.for_scenario(CFG, actors, algo="ippo")
+    obs, mask = rollout_observations(policy, 500, seed=1, num_envs=8)
+    bundle = tmp_path / "bundle"
+    export_policy(policy, bundle, source_run="test", observations=(obs, mask))
+    cfg = CFG.model_copy(update={"episode_duration_s": 600.0})
+    res = run_mission(cfg, 5, 1, tmp_path / "m", SitlOptions(bundle=bundle))
+    ref = run_inprocess(cfg, 5, 1, bundle=bundle)
+    assert np.array_equal(_actions(res.episodes), _actions(ref))
+    assert res.episodes[0].stats["return"] == ref[0].stats["return"]
+    assert set(res.exit_codes.values()) == {0}
