@@ -94,7 +94,9 @@ class EventId(enum.IntEnum):
     MESSAGE_IGNORED = 61
     """An authenticated message the runtime does not handle; arg = msg id."""
     SEND_FAILED = 62
-    """A datagram could not be sent."""
+    """A datagram could not be sent (or the socket failed)."""
+    INTERNAL_ERROR = 63
+    """An unexpected exception was caught at the top of the loop (a bug: the loop carries on)."""
     GROUND_COMMAND = 70
     """Safe mode commanded on/off by the operator; arg = 1 enter, 0 leave."""
 
@@ -126,6 +128,7 @@ SEVERITY: dict[EventId, Severity] = {
     EventId.FRAME_REJECTED: Severity.NOTICE,
     EventId.MESSAGE_IGNORED: Severity.DEBUG,
     EventId.SEND_FAILED: Severity.ERROR,
+    EventId.INTERNAL_ERROR: Severity.ERROR,
     EventId.GROUND_COMMAND: Severity.NOTICE,
 }
 """Severity of every event id."""

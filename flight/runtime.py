@@ -62,8 +62,9 @@ Flight -> simulator
       and ``system_status == MAV_STATE_CRITICAL``; the reason is ``custom_mode >> 8``).
 
 Reliability and timing (``[decision]`` table)
-    - Latency: the command leaves within ~1 ms of the snapshot's arrival (p99 < 2 ms on
-      loopback); ``decision_budget_s`` counts the slower ones.
+    - Latency: the command is handed to the socket ~0.5 ms after the snapshot's datagram is
+      read (target p99 < 2 ms on loopback; ``bench/flight_bench.py``); ``decision_budget_s``
+      counts the slower ones.
     - Lost command: an unacknowledged TASK_COMMAND is re-sent every ``ack_timeout_s``
       (0.25 s), at most ``command_retries`` (2) times. The simulator may also ask again: a
       SAT_STATE whose ``decision_seq`` equals the last answered one re-sends that command
@@ -80,7 +81,16 @@ Reliability and timing (``[decision]`` table)
       ``decision_seq``, new epoch) often enough, or raises the timeout.
     - Restart: with ``--state-file`` a restarted process resumes after the last decision it
       answered (and re-sends that command if asked as above); a lockstep simulator just
-      re-sends the pending snapshot after its command timeout.
+      re-sends the pending snapshot after its command timeout. The signing clock is persisted
+      beside the state file (``STATE_FILE.signing``), so the restarted process's frames are
+      never taken for replays by the simulator.
+    - Network duplicates are byte-identical signed frames: they are dropped as replays
+      (``rx_replay``), exactly like a recorded-and-replayed attack.
+    - Parity with an in-process evaluation: the supervisor may override the policy
+      (:mod:`flight.supervisor`; every override is an OVERRIDE event and counted). An
+      evaluation that must match the SITL mission decision for decision either applies the
+      same :class:`~flight.supervisor.Supervisor` with the same ``[supervisor]`` table, or
+      the SITL flight processes run with those rules switched off in their flight.toml.
 
 Telemetry content
     Each snapshot is validated (``SatelliteTelemetry.validate``: no NaN, positive
@@ -432,7 +442,7 @@ class FlightRuntime:
             fn(*args)
         except Exception as exc:  # noqa: BLE001 - bad input must never stop the loop
             self.counters.internal_errors += 1
-            self.events.emit(EventId.SEND_FAILED, f"internal error: {type(exc).__name__}: {exc}"[:200])
+            self.events.emit(EventId.INTERNAL_ERROR, f"internal error: {type(exc).__name__}: {exc}"[:200])
 
     def _next_deadline(self, now: float) -> float:
         deadline = self._next_housekeeping
@@ -459,7 +469,7 @@ class FlightRuntime:
                     self._dispatch(msg, addr, t_rx)
         except Exception as exc:  # noqa: BLE001 - bad input must never stop the loop
             self.counters.internal_errors += 1
-            self.events.emit(EventId.SEND_FAILED, f"internal error: {type(exc).__name__}: {exc}"[:200])
+            self.events.emit(EventId.INTERNAL_ERROR, f"internal error: {type(exc).__name__}: {exc}"[:200])
         finally:
             self._after_input()
 
@@ -478,7 +488,7 @@ class FlightRuntime:
         except Exception as exc:  # noqa: BLE001
             self.counters.internal_errors += 1
             self.events.release()
-            self.events.emit(EventId.SEND_FAILED, f"internal error: {type(exc).__name__}: {exc}"[:200])
+            self.events.emit(EventId.INTERNAL_ERROR, f"internal error: {type(exc).__name__}: {exc}"[:200])
 
     def _dispatch(self, msg: mavlink.MAVLink_message, addr: Address, t_rx: float) -> None:
         name = msg.get_type()
@@ -708,12 +718,14 @@ class FlightRuntime:
         if verdict.overridden:
             self.counters.overrides += 1
             self.counters.overrides_by_rule[verdict.rule.name] += 1
+        # Latency ends when the frame is handed to the socket: on loopback, sendto() runs the
+        # receiver's side in our context and the woken peer may preempt us before it returns.
+        t_sent = self._clock()
         try:
             self.endpoint.send_bytes(data, addr)
         except LinkError as exc:
             self.counters.send_errors += 1
             self.events.emit(EventId.SEND_FAILED, str(exc)[:200], arg=seq)
-        t_sent = self._clock()
         # --- everything below is off the telemetry -> command latency path
         latency = t_sent - t_rx
         self.decision_latency.add(latency)
@@ -900,7 +912,7 @@ class FlightRuntime:
             data = self.endpoint.pack(hb) + self.endpoint.pack(codec.health_message(self._health()))
         except (LinkError, CodecError) as exc:
             self.counters.internal_errors += 1
-            self.events.emit(EventId.SEND_FAILED, f"housekeeping: {exc}"[:200])
+            self.events.emit(EventId.INTERNAL_ERROR, f"housekeeping: {exc}"[:200])
             return
         for addr in peers:
             try:
