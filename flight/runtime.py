@@ -122,7 +122,7 @@ from flight.supervisor import Rule, SafeMode, Supervisor, Transition, Verdict
 from interfaces.actions import action_names
 from interfaces.errors import EomarlError
 from interfaces.mavlink import codec
-from interfaces.mavlink.dialect import CommandResult, Mode, SafeModeReason
+from interfaces.mavlink.dialect import MAX_SLOTS, CommandResult, Mode, SafeModeReason
 from interfaces.mavlink.errors import CodecError, LinkError, TelemetryRejected
 from interfaces.mavlink.generated import eomarl as mavlink
 from interfaces.mavlink.signing import (
@@ -242,6 +242,9 @@ class FlightRuntime:
         self.link_id = cfg.link.link_id if cfg.link.link_id >= 0 else sat_id
         self.policy = policy
         self.spec: ObservationSpec = policy.spec
+        if not 1 <= self.spec.k <= MAX_SLOTS:
+            raise ConfigError(f"the policy's spec {self.spec.name!r} has K = {self.spec.k} opportunity slots; "
+                              f"EOMARL_OPPORTUNITIES carries at most {MAX_SLOTS}")  # fmt: skip
         self._clock, self._wall = clock, wall
         self._t_start = clock()
         self._closed = False

@@ -422,3 +422,29 @@ def test_events_are_throttled_per_id(harness):
     h.wait(lambda: h.rt.endpoint.counters.malformed >= 20)
     assert len(h.events("FRAME_REJECTED")) == 3
     assert h.rt.events.counts["FRAME_REJECTED"] >= 20
+
+
+def test_a_spec_the_wire_cannot_carry_is_refused():
+    from flight.errors import ConfigError
+    from interfaces.observation import default_spec
+
+    with pytest.raises(ConfigError, match="at most 4"):
+        FlightRuntime(GreedyPolicy(default_spec(5)), sat_id=0, key=KEY, sock=udp_socket(("127.0.0.1", 0)))
+    with pytest.raises(ConfigError, match="system_id"):
+        FlightRuntime(GreedyPolicy(), sat_id=255, key=KEY, sock=udp_socket(("127.0.0.1", 0)))
+
+
+def test_udpout_sends_housekeeping_to_its_fixed_peer_unasked(tmp_path):
+    listener = SimPeer(KEY, ("127.0.0.1", 9), sat_id=0)  # never sends anything
+    cfg = replace(FlightConfig(), housekeeping={"heartbeat_period_s": 0.1})
+    rt = FlightRuntime(GreedyPolicy(), sat_id=0, key=KEY, sock=udp_socket(("127.0.0.1", 0)), config=cfg,
+                       fixed_peer=listener.address)  # fmt: skip
+    thread = threading.Thread(target=rt.run, daemon=True)
+    thread.start()
+    try:
+        assert listener.wait_for(lambda: len(listener.heartbeats) >= 2 and listener.health, 3.0)
+        assert listener.heartbeats[0].system_status == mavlink.MAV_STATE_STANDBY
+    finally:
+        rt.stop()
+        thread.join(5)
+        listener.close()
