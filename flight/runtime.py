@@ -20,8 +20,9 @@ Processes, addresses, ids, keys
     - The flight process of satellite ``i`` is MAVLink system ``i + 1``, component 191
       (MAV_COMP_ID_ONBOARD_COMPUTER), signing link id ``i`` (``[link]`` table of flight.toml).
       The simulator may use any ids except that pair (frames claiming the receiver's own
-      ids are dropped as reflections); system 250, component 1 ... is a fine choice, with
-      signing link id ``i`` on link ``i``.
+      ids are dropped as reflections); system 250, component 1 is a fine choice, with
+      signing link id ``i`` on link ``i`` (what :class:`flight.peer.SimPeer`, the reference
+      simulator end of a link used by the tests and the benchmark, does).
     - Link ``i`` has its own 32-byte key (``--key FILE``, mode 0600). Everything is MAVLink 2
       and signed with a wall-clock signing timestamp (``SigningClock``); unsigned, wrongly
       signed and replayed frames are dropped and counted (``rx_*`` of EOMARL_HEALTH). Sending
@@ -30,7 +31,8 @@ Processes, addresses, ids, keys
 Simulator -> flight
     1. *Optional* signed HEARTBEAT (any rate): a new authenticated peer is answered at once
        with HEARTBEAT + EOMARL_HEALTH, so a HEARTBEAT / HEARTBEAT exchange is a readiness
-       handshake; afterwards housekeeping reaches every peer heard within ``peer_timeout_s``.
+       handshake; afterwards housekeeping reaches every peer heard within ``peer_timeout_s``
+       (10 s): a listen-only client (ground station) sends a signed HEARTBEAT more often than that.
     2. One telemetry snapshot per decision: EOMARL_SAT_STATE, EOMARL_OPPORTUNITIES,
        EOMARL_STATION_WINDOW, EOMARL_ECLIPSE_WINDOW of one epoch, best in **one datagram**::
 
@@ -313,7 +315,6 @@ class FlightRuntime:
         self._last_resend_t = -math.inf
         self._next_housekeeping = self._t_start
         self._stop = False
-        self._running = False
         self._operator_requests: list[bool] = []
         self._announce: list[Address | None] = []
         """Where to send a HEARTBEAT after the current input (None: every active peer)."""
@@ -370,7 +371,6 @@ class FlightRuntime:
 
     def run(self, *, duration_s: float | None = None) -> None:
         """Serve until :meth:`stop` (or ``duration_s``), then shut down cleanly (final HEARTBEAT, state)."""
-        self._running = True
         end = None if duration_s is None else self._clock() + duration_s
         self.watchdog.notify("READY=1")
         self.events.emit(
