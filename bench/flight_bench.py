@@ -11,6 +11,8 @@ loopback link; :class:`flight.peer.SimPeer` plays the simulator in this process.
   and bus messages/s (6 signed frames per decision: 4 telemetry parts, command, ACK); the
   receive path alone (signed HEARTBEATs sent as fast as one Python sender can: sent/s and
   accepted/s); and the link-layer ceiling in memory (sign + verify + decode of one SAT_STATE).
+- **cpu**: the CPU time (``time.thread_time``) of the same receive -> command path in process:
+  its cost without the preemption a loaded shared machine adds to the wall-clock numbers.
 - **rss**: the flight process's peak RSS (VmHWM) with the rule policy and, when a bundle can
   be exported here (torch + ground.export present), with an ONNX bundle (onnxruntime loaded).
 
@@ -123,6 +125,46 @@ def _blast(peer, seconds: float) -> tuple[int, float, int]:
     return sent, time.perf_counter() - t0, before
 
 
+def _cpu_per_decision(n: int) -> dict[str, float]:
+    """CPU time (this thread, so preemption by other processes is excluded) of the runtime's whole
+    receive -> command path, in process: what the decision costs on an unloaded core."""
+    import gc
+
+    from flight.config import FlightConfig, replace
+    from flight.peer import example_telemetry
+    from flight.rules import GreedyPolicy
+    from flight.runtime import FlightRuntime
+    from interfaces.mavlink import codec
+    from interfaces.mavlink.signing import MavLink2Endpoint, udp_socket
+
+    key = bytes(range(1, 33))
+    cfg = replace(FlightConfig(), decision={"telemetry_max_age_s": 1e6})  # datagrams are packed ahead
+    rt = FlightRuntime(GreedyPolicy(), sat_id=0, key=key, sock=udp_socket(("127.0.0.1", 0)), config=cfg)
+    tx = MavLink2Endpoint(key, src_system=250, src_component=1)
+    sink = udp_socket(("127.0.0.1", 0))
+    sink.setblocking(False)
+    tels = [example_telemetry(1000.0 + i) for i in range(100)]
+    datas = [b"".join(tx.pack(m) for m in codec.telemetry_to_messages(tels[i % 100], sat_id=0, epoch=i + 1,
+                                                                      decision_seq=i + 1)) for i in range(n + 200)]
+    gc.collect()
+    cpu = np.empty(n)
+    try:
+        for i, data in enumerate(datas):
+            t0 = time.thread_time()
+            rt.handle_datagram(data, sink.getsockname())
+            if i >= 200:
+                cpu[i - 200] = time.thread_time() - t0
+            try:
+                while True:
+                    sink.recv(65535)
+            except BlockingIOError:
+                pass
+    finally:
+        rt.close()
+        sink.close()
+    return _pct(cpu)
+
+
 def _codec_ceiling(n: int) -> float:
     from flight.peer import example_telemetry
     from interfaces.mavlink import codec
@@ -219,6 +261,7 @@ def run(quick: bool = False) -> dict:
         key_file = tmp / "sat-0.key"
         key = write_key_file(key_file)
         result["link_ceiling_frames_per_s"] = round(_codec_ceiling(2_000 if quick else 20_000), 1)
+        result["cpu_per_decision_ms"] = _cpu_per_decision(1_000 if quick else 5_000)
         result["rule_policy"] = _one(tmp, key_file, key, ["--rule-policy", "greedy"], decisions, seconds)
         bundle = None if quick else _export_bundle(tmp / "bundle")
         if bundle is not None:
@@ -234,6 +277,7 @@ def run(quick: bool = False) -> dict:
         "p99_ms": main["runtime_latency_ms"]["p99_ms"],
         "round_trip_p99_ms": main["round_trip_ms"]["p99_ms"],
         "rss_peak_mib": main["rss_peak_mib"],
+        "cpu_per_decision_p99_ms": result["cpu_per_decision_ms"]["p99_ms"],
         "bus_messages_per_s": main["bus_messages_per_s"],
         "receive_only_accepted_per_s": main["receive_only"]["accepted_per_s"],
         "meets_p99": main["runtime_latency_ms"]["p99_ms"] < 2.0,
