@@ -24,6 +24,9 @@ Files (all plain CSV, one header row):
     85 % of the previous update's rolling return), the training failure rate (share of all
     training episodes ended by a satellite failure), wall time per run (the trainer's
     ``wall_s``), and the two baselines.
+``runs.csv``
+    the grid: condition, scenario, algo, seed, status, env steps, wall time, run directory,
+    and the git commit / source hash the run was trained with (``code.json``).
 ``action_freq.csv`` / ``action_freq_mean.csv`` / ``coordination.csv`` (coordination study)
     per (algo, seed, satellite, action) counts and shares of decision steps; their mean and
     std over seeds; per (algo, seed) evaluation return, unique and total images, duplicate
@@ -316,12 +319,33 @@ COORD_HEADER = ("algo", "seed", "episodes", "return", "unique_images", "images",
 
 
 # ---------------------------------------------------------------------- all of it
+RUNS_HEADER = ("condition", "scenario", "algo", "seed", "status", "env_steps", "wall_s", "run_dir", "commit",
+               "source_sha1")
+
+
+def runs_index(specs: list[RunSpec]) -> list[tuple]:
+    """Which run directory each grid cell used, its status and the code it was trained with."""
+    rows = []
+    for spec in specs:
+        code = {}
+        if (spec.run_dir / "code.json").exists():
+            code = json.loads((spec.run_dir / "code.json").read_text())
+        summary = {}
+        if (spec.run_dir / ckpt.SUMMARY_FILE).exists():
+            summary = json.loads((spec.run_dir / ckpt.SUMMARY_FILE).read_text())
+        rows.append((spec.condition.key, spec.condition.scenario, spec.algo, spec.seed, spec.status(),
+                     summary.get("env_steps", ""), summary.get("wall_s", ""), spec.run_dir.as_posix(),
+                     code.get("commit", ""), code.get("source_sha1", "")))
+    return rows
+
+
 def write_all(study: Study, budget: Budget, specs: list[RunSpec], out: Path, cache_dir: Path, log=print) -> dict:
     """Write every CSV of the study into ``out``; returns {name: path}."""
     out = Path(out)
     curves = copy_run_curves(specs, out)
-    paths = {"curves": write_csv(out / "curves.csv", CURVE_HEADER,
-                                 aggregate_curves(curves, budget.curve_bins, budget.total_env_steps))}
+    paths = {"runs": write_csv(out / "runs.csv", RUNS_HEADER, runs_index(specs))}
+    paths["curves"] = write_csv(out / "curves.csv", CURVE_HEADER,
+                                aggregate_curves(curves, budget.curve_bins, budget.total_env_steps))
     base = baselines(study, budget, cache_dir, log)
     paths["baselines"] = write_csv(out / "baselines.csv", BASELINE_HEADER, base)
     paths["summary"] = write_csv(out / "summary.csv", SUMMARY_HEADER, summarise(study, curves, base))

@@ -139,6 +139,34 @@ def action_frequencies(run_dir: Path, episodes: int, seed: int, num_envs: int = 
     }
 
 
+CODE_FILE = "code.json"
+
+
+def code_version() -> dict:
+    """The git commit and a hash of the simulator and trainer sources as this process loaded them.
+
+    The working tree is shared and may hold uncommitted edits; the source hash tells apart
+    runs trained on different simulator/trainer code even at the same commit.
+    """
+    import hashlib
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    digest = hashlib.sha1()
+    for sub in ("sim", "interfaces", "ground"):
+        for path in sorted((root / sub).rglob("*.py")):
+            if "experiments" in path.parts or "__pycache__" in path.parts:
+                continue
+            digest.update(path.relative_to(root).as_posix().encode())
+            digest.update(path.read_bytes())
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return {"commit": commit, "source_sha1": digest.hexdigest()[:12]}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
@@ -150,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{run_dir} is locked by another live process; not touching it", flush=True)
         return 3
     try:
+        if not (run_dir / CODE_FILE).exists():
+            write_json_atomic(run_dir / CODE_FILE, code_version())
         if not train_run(run_dir, job["run_config"], args.max_updates):
             return 0
         ev = job.get("evaluate")
