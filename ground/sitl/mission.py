@@ -50,6 +50,8 @@ class SitlOptions:
     realtime: float | None = None
     faults: FaultSpec = field(default_factory=FaultSpec)
     fault_seed: int = 0
+    flight_command: list[str] | None = None
+    """Program started per satellite instead of ``python -m flight`` (e.g. an installed eomarl-flight)."""
 
 
 @dataclass
@@ -100,7 +102,8 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
             for stale in state.parent.glob(f"sat-{i}.state*"):
                 stale.unlink()  # a fresh mission needs fresh state files (flight.runtime protocol)
             proc = FlightProcess(i, free_udp_port(), key_file, state, run_dir / "logs" / f"sat-{i}.events.jsonl",
-                                 run_dir / "logs" / f"sat-{i}.stderr.log", policy_args)
+                                 run_dir / "logs" / f"sat-{i}.stderr.log", policy_args,
+                                 launcher=options.flight_command)
             if proc.event_log.exists():
                 proc.event_log.unlink()
             proc.start()

@@ -32,9 +32,13 @@ class FlightProcess:
     proc: subprocess.Popen | None = None
     restarts: int = 0
     pids: list[int] = field(default_factory=list)
+    launcher: list[str] | None = None
+    """The flight program to run (default ``[sys.executable, "-m", "flight"]``); e.g. an installed
+    tarball's ``.../venv/bin/eomarl-flight`` (deployment verification)."""
 
     def command(self) -> list[str]:
-        return [sys.executable, "-m", "flight", *self.policy_args, "--sat-id", str(self.sat_id),
+        launcher = self.launcher or [sys.executable, "-m", "flight"]
+        return [*launcher, *self.policy_args, "--sat-id", str(self.sat_id),
                 "--connect", f"udpin:127.0.0.1:{self.port}", "--key", str(self.key_file),
                 "--state-file", str(self.state_file), "--event-log", str(self.event_log)]
 
