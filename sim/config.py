@@ -149,6 +149,8 @@ class ScenarioConfig(_Strict):
     episode_duration_s: float = Field(11400.0, gt=0, description="2 x 5700 s (paper's code)")
     fixed_action_duration_s: float = Field(20.0, gt=0, description="downlink/desat/charge duration")
     max_step_duration_s: float = Field(600.0, gt=0)
+    event_time_step_s: float = Field(
+        1.0, ge=0, description="events happen on this tick, like Basilisk's 1 s integration step (0: continuous)")
     failure_penalty: float = -100.0
     team_terminates_on_failure: bool = True
     epoch_utc: str = "2024-07-01T00:00:00"

@@ -397,8 +397,8 @@ class VectorConstellation:
         beyond_tol = theta - sat.tolerance_rad
         ready = t0[:, None] + np.where(
             beyond_tol > 0, slew_time_s(beyond_tol, sat.slew_rate, sat.slew_accel) + sat.settle_s, 0.0)
-        image_t = np.maximum(ready, cap_open)
-        cap_done_t = np.where(image_t <= cap_close, image_t, cap_close)
+        image_t = self._on_tick(np.maximum(ready, cap_open))
+        cap_done_t = np.where(image_t <= cap_close, image_t, self._on_tick(cap_close))
         fixed_done_t = t0[:, None] + cfg.fixed_action_duration_s
         self.task_done_t = np.where(new, np.where(kind == CAPTURE, cap_done_t, fixed_done_t), self.task_done_t)
         self.task_image_t = np.where(new, np.where(kind == CAPTURE, image_t, np.inf), self.task_image_t)
@@ -467,7 +467,9 @@ class VectorConstellation:
 
         st = self._stats
         st["return"] += reward
-        st["unique_captures"] += first.sum(1)
+        # a target shared by several satellites in one step is one unique capture
+        earlier = np.tril(np.ones((n, n), dtype=bool), -1)
+        st["unique_captures"] += (first & ~(same_tgt & earlier).any(-1)).sum(1)
         st["priority_captured"] += sat_capture_reward.sum(1)
         st["captures"] += success.sum(1)
         st["downlinked_bits"] += downlinked.sum(1)
@@ -500,6 +502,19 @@ class VectorConstellation:
             obs, mask = self._observe_and_mask()
         info.update(self.info(mask))
         return obs, reward, terminated, truncated, info
+
+    def _on_tick(self, t: np.ndarray) -> np.ndarray:
+        """Event times rounded up to the simulator tick (``event_time_step_s``; 0: continuous).
+
+        Basilisk/BSK-RL integrate in fixed 1 s steps and check events at each tick, so events of
+        satellites a few ms apart (the paper's 12 m cluster) fall on the same tick and the image
+        is shared; a continuous-time model would always let the leader win by 1.6 ms.
+        """
+        q = self.config.event_time_step_s
+        if q <= 0:
+            return t
+        with np.errstate(invalid="ignore"):
+            return np.where(np.isfinite(t), np.ceil(t / q - 1e-9) * q, t)
 
     def _solar_energy(self, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
         """Energy [J] the panel collects over [t0, t1] per satellite.

@@ -26,8 +26,10 @@ def _scenario(algo: str) -> sim.ScenarioConfig:
         return sim.get_scenario("single").model_copy(
             update={"name": "single-small", "num_targets": 1000, "episode_duration_s": 3000.0}
         )
-    return sim.get_scenario("cluster").model_copy(
-        update={"name": "cluster-small", "num_targets": 300, "episode_duration_s": 3000.0}
+    # Walker-delta: four planes, so the satellites are not in the cluster's 1 s lockstep where
+    # coordination (not just competence) is needed to beat random; that is the studies' business
+    return sim.get_scenario("walker").model_copy(
+        update={"name": "walker-small", "num_targets": 300, "episode_duration_s": 3000.0}
     )
 
 

@@ -113,9 +113,7 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
         for proc, peer in zip(procs, peers, strict=True):
             _wait_ready(proc, peer, options.startup_timeout_s)
 
-        forge_at = set()
-        if options.faults.forge:
-            forge_at = {int(x) for x in np.linspace(2, 40, options.faults.forge)}
+        forge_at = {2 + 3 * j for j in range(options.faults.forge)}  # early, so short missions see them all
         charge = Action.CHARGE.index(cfg.k)
         pace = {"wall0": time.perf_counter()}
 
