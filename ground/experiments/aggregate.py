@@ -333,8 +333,12 @@ def runs_index(specs: list[RunSpec]) -> list[tuple]:
         summary = {}
         if (spec.run_dir / ckpt.SUMMARY_FILE).exists():
             summary = json.loads((spec.run_dir / ckpt.SUMMARY_FILE).read_text())
+        try:
+            where = spec.run_dir.resolve().relative_to(Path.cwd().resolve()).as_posix()
+        except ValueError:
+            where = spec.run_dir.as_posix()
         rows.append((spec.condition.key, spec.condition.scenario, spec.algo, spec.seed, spec.status(),
-                     summary.get("env_steps", ""), summary.get("wall_s", ""), spec.run_dir.as_posix(),
+                     summary.get("env_steps", ""), summary.get("wall_s", ""), where,
                      code.get("commit", ""), code.get("source_sha1", "")))
     return rows
 
