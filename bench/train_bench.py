@@ -5,7 +5,7 @@
   cluster (PPO: the single-satellite scenario). One warm-up update is excluded. One env
   step = one decision of every satellite (agent steps = 4 x env steps on the cluster).
 - ``quality``: MAPPO (default config) trained on ``cluster`` for a fixed env-step budget
-  (full: 2M steps, about 7-8 min on one core of this machine; capped at 9.5 min), then
+  (full: 1.5M steps, about 5-6 min on one idle core of this machine; capped at 9.5 min), then
   evaluated with the argmax policy against greedy and random on held-out seeds (training
   uses seed 1; evaluation seeds 10_000+). Target: MAPPO >= 1.10 x greedy, zero failures.
 
@@ -20,7 +20,7 @@ from pathlib import Path
 
 ALGOS = ("ppo", "cppo", "ippo", "mappo", "happo")
 SCENARIO = "cluster"
-QUALITY_STEPS = {"quick": 65_536, "full": 2_000_000}
+QUALITY_STEPS = {"quick": 65_536, "full": 1_500_000}
 QUALITY_CAP_S = 570.0
 EVAL_SEED = 10_000
 TARGET_RATIO = 1.10

@@ -8,6 +8,7 @@ checkpoint) is printed as one red line and exits with status 2: never a tracebac
 from __future__ import annotations
 
 import functools
+import math
 from pathlib import Path
 
 import typer
@@ -45,9 +46,7 @@ def train_command(
     set_: list[str] = typer.Option([], "--set", help="override one hyperparameter: key=value (repeatable)"),
     no_share: bool = typer.Option(False, "--no-share", help="mappo: one actor per satellite"),
     out: Path = typer.Option(None, "--out", help="run directory (default runs/<algo>-<scenario>-s<seed>)"),
-    resume: Path = typer.Option(
-        None, "--resume", help="continue this run directory from checkpoints/last.pt"
-    ),
+    resume: Path = typer.Option(None, "--resume", help="continue this run directory from checkpoints/last.pt"),
     force: bool = typer.Option(False, "--force", help="overwrite an existing run in --out"),
     no_progress: bool = typer.Option(False, "--no-progress", help="no progress bar"),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="skip TensorBoard event files"),
@@ -85,6 +84,10 @@ def train_command(
     console.print(summary_table(result))
 
 
+def _num(x: float) -> str:
+    return f"{x:.2f}" if math.isfinite(x) else "-"
+
+
 def summary_table(result):
     from rich.table import Table
 
@@ -100,8 +103,8 @@ def summary_table(result):
         ("updates", str(s["updates"])),
         ("wall time", f"{s['wall_s']:.1f} s"),
         ("steps/s", f"{s['steps_per_s']:.0f}"),
-        ("mean return (last 32 episodes)", f"{s['recent_return']:.2f}"),
-        ("best rolling return", f"{s['best_return']:.2f}"),
+        ("mean return (last 32 episodes)", _num(s["recent_return"])),
+        ("best rolling return", _num(s["best_return"])),
     ]
     for key in (
         "ep_unique_captures",

@@ -288,7 +288,7 @@ class Trainer:
             self.algo,
         )
         if self.run_dir is not None and self.done:
-            ckpt.atomic_write_text(self.run_dir / ckpt.SUMMARY_FILE, json.dumps(summary(result), indent=2))
+            ckpt.atomic_write_text(self.run_dir / ckpt.SUMMARY_FILE, json.dumps(_json_safe(summary(result)), indent=2))
         return result
 
     # ------------------------------------------------------------------ checkpoints
@@ -447,6 +447,8 @@ def load_trainer(
     except (ConfigError, ValueError) as exc:
         raise ckpt.CheckpointError(f"{run_dir / ckpt.CONFIG_FILE} is not a valid run config: {exc}") from None
     state = ckpt.read_checkpoint(ckpt.checkpoint_path(run_dir, "last"))
+    for stale in (run_dir / ckpt.CHECKPOINT_DIR).glob(".*.tmp-*"):  # left by a write that was killed
+        stale.unlink(missing_ok=True)
     trainer = Trainer(run, run_dir, progress=progress, tensorboard=tensorboard)
     trainer.restore(state)
     return trainer
@@ -457,6 +459,15 @@ def resume(
 ) -> TrainResult:
     """Continue ``run_dir`` from its last checkpoint (``steps``: a new total budget)."""
     return load_trainer(run_dir, steps, progress, tensorboard).fit()
+
+
+def _json_safe(value):
+    """NaN/inf (no episode finished yet) as null: strict JSON."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def summary(result: TrainResult) -> dict:
