@@ -31,6 +31,7 @@ demo: $(STAMP)
 	$(BIN)/python -m ground.demo
 
 include mk/crosscheck.mk
+include mk/deploy.mk
 
 clean:
 	rm -rf $(VENV) build *.egg-info
