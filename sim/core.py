@@ -370,11 +370,13 @@ class VectorConstellation:
 
         # --- start new tasks: pointing mode, slew, completion time
         c_now = self.attitude_dcm  # computed when time last moved (same t0)
-        new_mode = np.select([kind == CAPTURE, kind == DOWNLINK, kind == CHARGE], [TARGET, NADIR, SUN], self.mode)
+        # BSK-RL: capture points the imager at the target, downlink at nadir; charge and
+        # desaturate point the solar panel at the Sun
+        new_mode = np.select([kind == CAPTURE, kind == DOWNLINK], [TARGET, NADIR], SUN)
         new_mode_tgt = np.where(kind == CAPTURE, tgt, self.mode_tgt)
         c_new = self._frames(slice(None), t0, new_mode, new_mode_tgt)
         theta = rotation_angle(c_now, c_new)
-        repoint = new & (kind != DESATURATE)
+        repoint = new & ((new_mode != self.mode) | (new_mode_tgt != self.mode_tgt) | (theta > 1e-9))
         theta = np.where(repoint, theta, 0.0)
         dur = np.where(theta > 1e-9, slew_time_s(theta, sat.slew_rate, sat.slew_accel) + sat.settle_s, 0.0)
         peak = peak_slew_rate(theta, sat.slew_rate, sat.slew_accel)
@@ -519,21 +521,22 @@ class VectorConstellation:
     def _solar_energy(self, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
         """Energy [J] the panel collects over [t0, t1] per satellite.
 
-        Sun-pointing: full flux once the slew has ended (incidence of a nadir-like attitude
-        before). Otherwise the panel faces roughly zenith: cos(incidence) = r_hat . s_hat,
-        taken at the interval midpoint. Shadow time comes from the eclipse windows.
+        The panel normal is the body -z axis (opposite the imager boresight). Sun-pointing: full
+        flux once the slew has ended. Nadir/target pointing (and sun-pointing before its slew
+        ends, taken as nadir): cos(incidence) = max(0, -boresight . s_hat) with the pointing frame
+        evaluated at the interval midpoint. Shadow time comes from the eclipse windows (exact).
         """
         sat = self.sat
         mid = 0.5 * (t0 + t1)
-        r, _ = self._sat_state(slice(None), mid)
-        r_hat = r / np.linalg.norm(r, axis=-1, keepdims=True)
-        cos_zenith = np.maximum(0.0, np.einsum("bnj,bj->bn", r_hat, self._sun(mid)))
+        pointed = np.where(self.mode == SUN, NADIR, self.mode)
+        boresight = self._frames(slice(None), mid, pointed, self.mode_tgt)[..., 2, :]
+        cos_panel = np.maximum(0.0, -np.einsum("bnj,bj->bn", boresight, self._sun(mid)))
         slew_end = np.clip(self.slew_start + self.slew_dur, t0[:, None], t1[:, None])
         sun_mode = self.mode == SUN
         t_a = np.where(sun_mode, slew_end, t1[:, None])
         lit_before = _sunlit(t0[:, None], t_a, self.ecl_start, self.ecl_end)
         lit_after = _sunlit(t_a, t1[:, None], self.ecl_start, self.ecl_end)
-        return sat.panel_peak_w * (lit_before * cos_zenith + lit_after)
+        return sat.panel_peak_w * (lit_before * cos_panel + lit_after)
 
     # ------------------------------------------------------------------ observation
     def _refresh(self, envs) -> None:
