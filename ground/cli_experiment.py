@@ -10,6 +10,7 @@ writes CSVs and PNG figures into ``--out`` (default ``results/STUDY``). Budgets:
 from __future__ import annotations
 
 import functools
+import sys
 from pathlib import Path
 
 import typer
@@ -18,7 +19,7 @@ from rich.table import Table
 
 from interfaces.errors import EomarlError
 
-console = Console()
+console = Console(width=None if sys.stdout.isatty() else 160)
 experiment_app = typer.Typer(help="Reproduce the paper's studies: training grids, CSVs and figures.",
                              no_args_is_help=True)
 
