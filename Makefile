@@ -26,6 +26,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m bench.run
+	$(BIN)/python -m bench.table
 
 demo: $(STAMP)
 	$(BIN)/python -m ground.demo
