@@ -6,17 +6,16 @@ from pathlib import Path
 
 import numpy as np
 import typer
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from ground.cli_common import console
 from interfaces.errors import EomarlError
 
 app = typer.Typer(help="eomarl: autonomy for Earth-observation satellite constellations.", no_args_is_help=True,
                   pretty_exceptions_enable=False)
 sim_app = typer.Typer(help="Inspect and run the simulator.", no_args_is_help=True)
 app.add_typer(sim_app, name="sim")
-console = Console(width=None if __import__("sys").stdout.isatty() else 140)
 
 
 def _fail(exc: Exception) -> None:

@@ -9,31 +9,19 @@ them. Basilisk's support data comes from the offline cache (``ground.crosscheck.
 
 from __future__ import annotations
 
-import functools
 import platform
 import time
 from pathlib import Path
 
 import typer
-from rich.console import Console
 
-from interfaces.errors import EomarlError
+from ground.cli_common import console, friendly
 
-console = Console()
 crosscheck_app = typer.Typer(help="Cross-check the simulator against Basilisk / BSK-RL (needs eomarl[bsk]).",
                              no_args_is_help=True)
 
 
-def _friendly(fn):
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except EomarlError as exc:
-            console.print(f"[bold red]error:[/] {exc}", highlight=False)
-            raise typer.Exit(code=2) from None
-
-    return wrapper
+_friendly = friendly(None)
 
 
 def _require_bsk() -> None:

@@ -5,12 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
+from ground.cli_common import console
 from interfaces.errors import EomarlError
-
-console = Console(width=None if __import__("sys").stdout.isatty() else 140)
 
 
 def sitl_command(

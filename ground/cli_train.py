@@ -7,31 +7,14 @@ checkpoint) is printed as one red line and exits with status 2: never a tracebac
 
 from __future__ import annotations
 
-import functools
 import math
 from pathlib import Path
 
 import typer
-from rich.console import Console
 
-from interfaces.errors import EomarlError
+from ground.cli_common import console, friendly
 
-console = Console()
-
-
-def _friendly(fn):
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except EomarlError as exc:
-            console.print(f"[bold red]error:[/] {exc}", highlight=False)
-            raise typer.Exit(code=2) from None
-        except KeyboardInterrupt:
-            console.print("[yellow]interrupted[/]: the last checkpoint is intact; continue with --resume")
-            raise typer.Exit(code=130) from None
-
-    return wrapper
+_friendly = friendly('the last checkpoint is intact; continue with --resume')
 
 
 @_friendly
