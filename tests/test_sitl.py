@@ -141,3 +141,36 @@ def test_bundle_mission_matches_in_process(tmp_path):
     assert np.array_equal(_actions(res.episodes), _actions(ref))
     assert res.episodes[0].stats["return"] == ref[0].stats["return"]
     assert set(res.exit_codes.values()) == {0}
+
+
+def test_ground_client_attaches_and_watches_heartbeat_live(tmp_path, monkeypatch):
+    """A pymavlink mavutil client (what MAVProxy uses) joins a running mission's bus."""
+    import threading
+
+    mavutil = pytest.importorskip("pymavlink.mavutil")
+    from interfaces.mavlink.generated import eomarl
+    from interfaces.mavlink.signing import load_key
+
+    monkeypatch.setattr(mavutil, "mavlink", eomarl)
+    out = tmp_path / "m"
+    result = {}
+    mission = threading.Thread(target=lambda: result.setdefault("res", run_mission(
+        CFG, 2, 1, out, SitlOptions(rule_policy="greedy", realtime=150.0))))
+    mission.start()
+    try:
+        links = out / "sitl" / "links.json"
+        deadline = time.time() + 30
+        while not links.exists() and time.time() < deadline:
+            time.sleep(0.1)
+        link = json.loads(links.read_text())[0]
+        gcs = mavutil.mavlink_connection(link["ground_client_connect"], source_system=255)
+        gcs.setup_signing(load_key(link["key_file"]), sign_outgoing=True, allow_unsigned_callback=None, link_id=7)
+        gcs.mav.heartbeat_send(eomarl.MAV_TYPE_GCS, eomarl.MAV_AUTOPILOT_INVALID, 0, 0, eomarl.MAV_STATE_ACTIVE)
+        hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5.0)
+        health = gcs.recv_match(type="EOMARL_HEALTH", blocking=True, timeout=5.0)
+        gcs.close()
+    finally:
+        mission.join(timeout=60)
+    assert hb is not None and hb.get_signed() and hb.get_srcSystem() == link["flight_system_id"]
+    assert health is not None and health.sat_id == 0
+    assert result["res"].episodes[0].stats["failures"] == 0

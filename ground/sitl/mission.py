@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from flight.peer import SIM_COMPONENT_ID, SIM_SYSTEM_ID
+from ground.io import write_json_atomic
 from ground.sitl.driver import EpisodeRecord, run_episodes
 from ground.sitl.faults import FaultSpec
 from ground.sitl.link import FaultyPeer
@@ -112,6 +113,11 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
                                     rng=np.random.default_rng(rng.integers(2**63)), k=cfg.k))
         for proc, peer in zip(procs, peers, strict=True):
             _wait_ready(proc, peer, options.startup_timeout_s)
+        # where a ground-station client (mavutil, MAVProxy) can attach, see docs/sitl.md
+        write_json_atomic(run_dir / "links.json", [
+            {"sat_id": p.sat_id, "flight_listens": f"udpin:127.0.0.1:{p.port}",
+             "ground_client_connect": f"udpout:127.0.0.1:{p.port}", "key_file": str(p.key_file),
+             "flight_system_id": p.sat_id + 1, "flight_component_id": 191} for p in procs])
 
         forge_at = {2 + 3 * j for j in range(options.faults.forge)}  # early, so short missions see them all
         charge = Action.CHARGE.index(cfg.k)
