@@ -121,7 +121,8 @@ def plot_action_heatmaps(study: Study, out: Path) -> Path:
         if r["algo"] in data and int(r["action"]) < k:
             data[r["algo"]][int(r["satellite"]) - 1, int(r["action"])] = float(r["freq_mean_pct"])
     vmax = max([d.max() for d in data.values()] + [1.0])
-    fig, axes = plt.subplots(1, max(1, len(algos)), figsize=(3.3 * max(1, len(algos)), 3.3), squeeze=False)
+    fig, axes = plt.subplots(1, max(1, len(algos)), figsize=(3.0 * max(1, len(algos)) + 2.0, 3.6), squeeze=False,
+                             sharey=True, constrained_layout=True)
     axes = list(axes[0])
     im = None
     storage = ("5", "10", "250", "500")
@@ -135,13 +136,13 @@ def plot_action_heatmaps(study: Study, out: Path) -> Path:
         ax.set_xticks(range(k), [f"T-{j + 1}" for j in range(k)])
         ax.set_yticks(range(len(sats)),
                       [f"Sat-{s} ({storage[s - 1]} GB)" if len(sats) == 4 else f"Sat-{s}" for s in sats])
-        ax.set_xlabel("target slot (1 = next upcoming)")
+        ax.set_xlabel("target slot (T-1 = next)")
         ax.set_title(ALGO_LABELS[algo], fontsize=10)
     if im is not None:
         fig.colorbar(im, ax=axes, shrink=0.8, label="capture-action frequency (% of decision steps)")
     fig.suptitle("Capture-action frequencies, cluster with storage 5/10/250/500 GB (mean over seeds)", fontsize=10)
     path = out / "action_frequencies.png"
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
