@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shlex
 from pathlib import Path
 
 import typer
@@ -21,6 +22,9 @@ def sitl_command(
     realtime: float | None = typer.Option(None, help="pace simulated time at X times the wall clock"),
     decision_timeout: float = typer.Option(2.0, help="seconds to wait for a satellite's command"),
     inprocess: bool = typer.Option(False, help="no processes/bus: the in-process reference run"),
+    flight_command: str | None = typer.Option(
+        None, help="flight runtime to launch, e.g. an installed tarball's /opt/eomarl/current/bin/eomarl-flight "
+                   "(default: this Python's `-m flight`)"),
     out: Path = typer.Option(Path("reports/sitl"), help="report directory"),
 ) -> None:
     """Simulator + one eomarl-flight process per satellite over signed MAVLink on loopback."""
@@ -43,7 +47,8 @@ def sitl_command(
             else:
                 sitl = run_mission(cfg, seed, episodes, out, SitlOptions(
                     bundle=bundle, rule_policy=None if bundle is not None else rule_policy,
-                    decision_timeout_s=decision_timeout, realtime=realtime, faults=spec, fault_seed=seed))
+                    decision_timeout_s=decision_timeout, realtime=realtime, faults=spec, fault_seed=seed,
+                    flight_command=shlex.split(flight_command) if flight_command else None))
                 records = sitl.episodes
         report = build_report(out.name, cfg.name, seed, records, k=cfg.k, sitl=sitl, faults=spec.describe(),
                               policy=policy)
