@@ -52,7 +52,9 @@ from sim.stations import station_unit_vectors
 # task kinds (internal); CAPTURE covers every capture slot
 CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3
 _RESET_CHUNK_ROWS = 32  # satellite rows per vectorised window computation (keeps arrays in cache)
-_LOOKAHEAD = 16  # windows scanned past the pointer when listing the next K opportunities
+_POINTER_STEP = 4  # windows tested per pointer-advance pass
+_LOOKAHEAD_WIDE = 64  # fallback look-ahead for rows with many self-imaged windows ahead
+_LOOKAHEAD = 8  # windows scanned past the pointer when listing the next K opportunities
 _EPS_S = 1e-9
 
 
@@ -326,14 +328,17 @@ class VectorConstellation:
         theta = earth_rotation_angle(self.theta0, t)[:, None]
         return ecef_to_eci(ecef, theta) * R_EARTH_M
 
-    def _frames(self, envs, t, mode, tgt) -> np.ndarray:
-        """Pointing DCMs (M, N, 3, 3) for the given modes at env times t."""
+    def _boresight(self, envs, t, mode, tgt) -> tuple[np.ndarray, np.ndarray]:
+        """Imager boresight (not normalised) for the given modes at env times t, and the velocity direction."""
         r, v = self._sat_state(envs, t)
-        nadir = -r
         tgt_dir = self._target_eci(envs, np.maximum(tgt, 0), t) - r
         sun = np.broadcast_to(-self._sun(t)[:, None, :], r.shape)
-        bore = np.where((mode == NADIR)[..., None], nadir, np.where((mode == TARGET)[..., None], tgt_dir, sun))
-        return pointing_frame(bore, v)
+        bore = np.where((mode == NADIR)[..., None], -r, np.where((mode == TARGET)[..., None], tgt_dir, sun))
+        return bore, v
+
+    def _frames(self, envs, t, mode, tgt) -> np.ndarray:
+        """Pointing DCMs (M, N, 3, 3) for the given modes at env times t."""
+        return pointing_frame(*self._boresight(envs, t, mode, tgt))
 
     def _mode_frames(self, envs, t) -> np.ndarray:
         return self._frames(envs, t, self.mode[envs], self.mode_tgt[envs])
@@ -344,7 +349,10 @@ class VectorConstellation:
         target = self._mode_frames(envs, t)
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where(self.slew_dur > 0, (t[:, None] - self.slew_start) / self.slew_dur, 1.0)
-        return interpolate_attitude(self.slew_c0, target, frac), frac
+        moving = frac < 1.0
+        if moving.any():  # only satellites still slewing need the eigen-axis interpolation
+            target[moving] = interpolate_attitude(self.slew_c0[moving], target[moving], frac[moving])
+        return target, frac
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -529,8 +537,9 @@ class VectorConstellation:
         sat = self.sat
         mid = 0.5 * (t0 + t1)
         pointed = np.where(self.mode == SUN, NADIR, self.mode)
-        boresight = self._frames(slice(None), mid, pointed, self.mode_tgt)[..., 2, :]
-        cos_panel = np.maximum(0.0, -np.einsum("bnj,bj->bn", boresight, self._sun(mid)))
+        bore, _ = self._boresight(slice(None), mid, pointed, self.mode_tgt)
+        bore = bore / np.linalg.norm(bore, axis=-1, keepdims=True)
+        cos_panel = np.maximum(0.0, -np.einsum("bnj,bj->bn", bore, self._sun(mid)))
         slew_end = np.clip(self.slew_start + self.slew_dur, t0[:, None], t1[:, None])
         sun_mode = self.mode == SUN
         t_a = np.where(sun_mode, slew_end, t1[:, None])
@@ -557,35 +566,53 @@ class VectorConstellation:
         """Advance each satellite's window pointer and list its next K not-yet-self-imaged targets.
 
         Windows are sorted by close time, so the pointer only moves forward; the list comes
-        from a look-ahead slice of ``_LOOKAHEAD`` windows past it (flat gathers, no loops over
-        envs or satellites).
+        from a short look-ahead slice past it (flat gathers, no loops over envs or satellites),
+        widened only for the rows where the short slice did not hold K usable windows.
         """
         b, n, width = self.w_close.shape
-        t = self.t[:, None, None]
-        look = np.arange(_LOOKAHEAD)
-        row_base = (np.arange(b * n) * width).reshape(b, n, 1)
         close_flat = self.w_close.reshape(-1)
-        while True:
-            pos = self.ptr[..., None] + look
-            flat = row_base + np.minimum(pos, width - 1)
-            closed = (close_flat[flat] <= t) & (pos < width)
-            passed = np.cumprod(closed, axis=-1).sum(-1)  # leading closed windows
+        row_base = (np.arange(b * n) * width).reshape(b, n)
+        t = np.broadcast_to(self.t[:, None], (b, n))
+        step = np.arange(_POINTER_STEP)
+        while True:  # leading windows that closed: usually 0-2 per decision
+            pos = self.ptr[..., None] + step
+            closed = (close_flat[row_base[..., None] + np.minimum(pos, width - 1)] <= t[..., None]) & (pos < width)
+            passed = np.cumprod(closed, axis=-1).sum(-1)
             self.ptr = self.ptr + passed
-            if not (passed == _LOOKAHEAD).any():
+            if not (passed == _POINTER_STEP).any():
                 break
-        pos = self.ptr[..., None] + look
-        flat = row_base + np.minimum(pos, width - 1)
-        tgt = self.w_tgt.reshape(-1)[flat]
-        seen_flat = (np.arange(b * n) * self.imaged_self.shape[2]).reshape(b, n, 1) + np.maximum(tgt, 0)
-        seen = self.imaged_self.reshape(-1)[seen_flat]
-        usable = (pos < self.w_count[..., None]) & (tgt >= 0) & ~seen & (close_flat[flat] > t)
-        rank = np.cumsum(usable, axis=-1) - 1
-        pick = usable[..., None] & (rank[..., None] == np.arange(self.k))  # (B, N, L, K)
-        has = pick.any(axis=2)
-        wflat = np.take_along_axis(flat, np.argmax(pick, axis=2), -1)
+        tgt, wflat, has = self._list_from(self.ptr, row_base, t, _LOOKAHEAD)
+        short = ~has[..., -1] & (self.ptr + _LOOKAHEAD < self.w_count)
+        if short.any():  # many self-imaged windows ahead: look further for those rows only
+            rows = np.nonzero(short)
+            tgt_w, wflat_w, has_w = self._list_from(self.ptr[rows], row_base[rows], t[rows], _LOOKAHEAD_WIDE,
+                                                    rows=rows)
+            wflat[rows], has[rows] = wflat_w, has_w
         self.up_tgt = np.where(has, self.w_tgt.reshape(-1)[wflat], -1)
         self.up_open = np.where(has, self.w_open.reshape(-1)[wflat], np.inf)
         self.up_close = np.where(has, close_flat[wflat], np.inf)
+
+    def _list_from(self, ptr, row_base, t, look, rows=None):
+        """First K usable windows in [ptr, ptr + look) per row: (targets, flat window index, found)."""
+        width = self.w_close.shape[2]
+        pos = ptr[..., None] + np.arange(look)
+        flat = row_base[..., None] + np.minimum(pos, width - 1)
+        tgt = self.w_tgt.reshape(-1)[flat]
+        n_t = self.imaged_self.shape[2]
+        if rows is None:
+            sat_row = np.arange(ptr.size).reshape(ptr.shape)
+            count = self.w_count
+        else:
+            sat_row = rows[0] * self.n + rows[1]
+            count = self.w_count[rows]
+        seen = self.imaged_self.reshape(-1)[(sat_row * n_t)[..., None] + np.maximum(tgt, 0)]
+        usable = (pos < count[..., None]) & (tgt >= 0) & ~seen & (self.w_close.reshape(-1)[flat] > t[..., None])
+        # index of the (k+1)-th usable window = number of slots whose running count is <= k
+        running = np.cumsum(usable, axis=-1)
+        idx = (running[..., None, :] <= np.arange(self.k)[:, None]).sum(-1)  # (..., K)
+        has = idx < look
+        wflat = np.take_along_axis(flat, np.minimum(idx, look - 1), -1)
+        return tgt, wflat, has
 
     def telemetry(self) -> SatelliteTelemetry:
         """Raw telemetry of every satellite, batch shape (B, N): the flight runtime's view."""
