@@ -26,7 +26,8 @@ Files (all plain CSV, one header row):
     ``wall_s``), and the two baselines.
 ``runs.csv``
     the grid: condition, scenario, algo, seed, status, env steps, wall time, run directory,
-    and the git commit / source hash the run was trained with (``code.json``).
+    and the git commit / source hashes the run was trained with (``code.json``, see
+    :func:`ground.experiments.worker.code_version`; blank where not recorded).
 ``action_freq.csv`` / ``action_freq_mean.csv`` / ``coordination.csv`` (coordination study)
     per (algo, seed, satellite, action) counts and shares of decision steps; their mean and
     std over seeds; per (algo, seed) evaluation return, unique and total images, duplicate
@@ -211,17 +212,19 @@ CURVE_HEADER = ("condition", "algo", "env_steps", "n_seeds", "episodes", "return
 
 # ---------------------------------------------------------------------- baselines
 def baselines(study: Study, budget: Budget, cache_dir: Path, log=print) -> list[tuple]:
-    """Random and greedy returns per condition (cached in ``cache_dir``: they depend only on the scenario)."""
+    """Random and greedy returns per condition, cached in ``cache_dir`` by scenario and simulator source hash."""
     from ground.experiments.baselines import play
     from ground.experiments.scheduler import scenario_config
+    from ground.experiments.worker import code_version
     from ground.io import write_json_atomic
 
+    sim_code = code_version()["sim_sha1"]  # a simulator edit invalidates the cache
     rows = []
     for cond in study.conditions:
         scen = scenario_config(cond, budget)
         for policy in ("random", "greedy"):
             key = config_hash({"scenario": scen.model_dump(mode="json"), "policy": policy,
-                               "episodes": budget.baseline_episodes, "seed": 0})
+                               "episodes": budget.baseline_episodes, "seed": 0, "sim": sim_code})
             path = Path(cache_dir) / f"{cond.scenario}-{policy}-{key}.json"
             if path.exists():
                 result = json.loads(path.read_text())
@@ -320,7 +323,7 @@ COORD_HEADER = ("algo", "seed", "episodes", "return", "unique_images", "images",
 
 # ---------------------------------------------------------------------- all of it
 RUNS_HEADER = ("condition", "scenario", "algo", "seed", "status", "env_steps", "wall_s", "run_dir", "commit",
-               "source_sha1")
+               "source_sha1", "sim_sha1", "trainer_sha1")
 
 
 def runs_index(specs: list[RunSpec]) -> list[tuple]:
@@ -339,7 +342,8 @@ def runs_index(specs: list[RunSpec]) -> list[tuple]:
             where = spec.run_dir.as_posix()
         rows.append((spec.condition.key, spec.condition.scenario, spec.algo, spec.seed, spec.status(),
                      summary.get("env_steps", ""), summary.get("wall_s", ""), where,
-                     code.get("commit", ""), code.get("source_sha1", "")))
+                     code.get("commit", ""), code.get("source_sha1", ""), code.get("sim_sha1", ""),
+                     code.get("trainer_sha1", "")))
     return rows
 
 

@@ -145,26 +145,36 @@ CODE_FILE = "code.json"
 def code_version() -> dict:
     """The git commit and a hash of the simulator and trainer sources as this process loaded them.
 
-    The working tree is shared and may hold uncommitted edits; the source hash tells apart
-    runs trained on different simulator/trainer code even at the same commit.
+    The working tree is shared and may hold uncommitted edits; the hashes tell apart runs
+    trained on different code even at the same commit: ``sim_sha1`` (sim/ and interfaces/),
+    ``trainer_sha1`` (the training loop, algorithms, hyperparameter defaults) and
+    ``source_sha1`` (all of sim/, interfaces/, ground/ except the experiments package).
     """
     import hashlib
     import subprocess
 
     root = Path(__file__).resolve().parents[2]
-    digest = hashlib.sha1()
-    for sub in ("sim", "interfaces", "ground"):
-        for path in sorted((root / sub).rglob("*.py")):
-            if "experiments" in path.parts or "__pycache__" in path.parts:
-                continue
+
+    def tree_hash(paths) -> str:
+        digest = hashlib.sha1()
+        for path in sorted(paths):
             digest.update(path.relative_to(root).as_posix().encode())
             digest.update(path.read_bytes())
+        return digest.hexdigest()[:12]
+
+    sim = [p for sub in ("sim", "interfaces") for p in (root / sub).rglob("*.py") if "__pycache__" not in p.parts]
+    trainer = [root / "ground" / name for name in ("train.py", "ppo_core.py", "nets.py", "config.py", "checkpoint.py",
+                                                   "logger.py")]
+    trainer += list((root / "ground" / "algos").glob("*.py")) + [root / "ground" / "configs" / "algorithms.toml"]
+    everything = [p for sub in ("sim", "interfaces", "ground") for p in (root / sub).rglob("*.py")
+                  if "experiments" not in p.parts and "__pycache__" not in p.parts]
     try:
         commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
                                 timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit = ""
-    return {"commit": commit, "source_sha1": digest.hexdigest()[:12]}
+    return {"commit": commit, "source_sha1": tree_hash(everything), "sim_sha1": tree_hash(sim),
+            "trainer_sha1": tree_hash([p for p in trainer if p.exists()])}
 
 
 def main(argv: list[str] | None = None) -> int:
