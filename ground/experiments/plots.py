@@ -16,6 +16,7 @@ steps.
 
 from __future__ import annotations
 
+import textwrap
 from collections import defaultdict
 from pathlib import Path
 
@@ -68,7 +69,7 @@ def _finish(fig, axes, path: Path, title: str) -> Path:
         ax.legend(fontsize=7, loc="lower right")
         ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v / 1000:g}k"))
     axes[0].set_ylabel("average episode return")
-    fig.suptitle(title, fontsize=10)
+    fig.suptitle(textwrap.fill(title, max(40, int(fig.get_figwidth() * 14))), fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
