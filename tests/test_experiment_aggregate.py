@@ -138,7 +138,7 @@ def test_write_all_and_figures(tmp_path, monkeypatch):
         assert float(row["final_return_std"]) == pytest.approx(np.std(finals))
         assert float(row["return_20k_mean"]) == pytest.approx(np.mean(finals) - 1)
         assert float(row["random_return"]) == 10.0 and float(row["greedy_return"]) == 20.0
-        assert (out / "runs" / first.condition.key / f"{first.algo}-s{first.seed}.csv").exists()
+        assert (out / "run_curves" / first.condition.key / f"{first.algo}-s{first.seed}.csv").exists()
         figs = plots.plot_study(study, out)
         assert figs and all(p.exists() and p.stat().st_size > 5000 for p in figs)
         if study.evaluate_actions:

@@ -2,7 +2,7 @@
 
 Files (all plain CSV, one header row):
 
-``runs/<condition>/<algo>-s<seed>.csv``
+``run_curves/<condition>/<algo>-s<seed>.csv``
     per-run learning curve, one row per update: env_steps, wall_s, episodes, ep_return
     (mean return of the episodes that ended in that update), ep_return_recent (mean of the
     last 32 finished episodes: the curve we plot), ep_unique_captures, ep_failure_rate,
@@ -160,7 +160,7 @@ def run_stats(m: dict[str, np.ndarray]) -> dict:
 
 
 def copy_run_curves(specs: list[RunSpec], out: Path) -> dict[tuple[str, str, int], dict[str, np.ndarray]]:
-    """Write runs/<condition>/<algo>-s<seed>.csv for every run that has metrics; returns them."""
+    """Write run_curves/<condition>/<algo>-s<seed>.csv for every run that has metrics; returns them."""
     curves = {}
     for spec in specs:
         path = spec.run_dir / ckpt.METRICS_FILE
@@ -168,7 +168,7 @@ def copy_run_curves(specs: list[RunSpec], out: Path) -> dict[tuple[str, str, int
             continue
         m = read_metrics(path)
         curves[(spec.condition.key, spec.algo, spec.seed)] = m
-        write_csv(out / "runs" / spec.condition.key / f"{spec.algo}-s{spec.seed}.csv", RUN_COLUMNS,
+        write_csv(out / "run_curves" / spec.condition.key / f"{spec.algo}-s{spec.seed}.csv", RUN_COLUMNS,
                   zip(*(m[c] for c in RUN_COLUMNS), strict=True))
     return curves
 
