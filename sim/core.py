@@ -407,7 +407,12 @@ class VectorConstellation:
         beyond_tol = theta - sat.tolerance_rad
         ready = t0[:, None] + np.where(
             beyond_tol > 0, slew_time_s(beyond_tol, sat.slew_rate, sat.slew_accel) + sat.settle_s, 0.0)
+        # an image takes at least one tick (Basilisk checks the imaging event after the action is
+        # set), and with no room for it the imager keeps trying until the window closes (BSK-RL)
+        ready = np.maximum(ready, t0[:, None] + cfg.event_time_step_s)
         image_t = self._on_tick(np.maximum(ready, cap_open))
+        no_room = self.storage_bits + sat.image_bits > sat.storage_capacity_bits
+        image_t = np.where(no_room, np.inf, image_t)
         cap_done_t = np.where(image_t <= cap_close, image_t, self._on_tick(cap_close))
         fixed_done_t = t0[:, None] + cfg.fixed_action_duration_s
         self.task_done_t = np.where(new, np.where(kind == CAPTURE, cap_done_t, fixed_done_t), self.task_done_t)

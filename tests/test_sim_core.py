@@ -232,3 +232,22 @@ def test_autoreset_reports_episode_and_final_obs():
             assert env.episode_stats()["steps"][e] == 0
             return
     pytest.fail("no episode finished")
+
+
+def test_capture_with_full_storage_lasts_until_the_window_closes():
+    # regression: a capture that cannot store its image used to finish instantly (zero-time steps forever)
+    env = VectorConstellation(small("single"), num_envs=1, seed=2, autoreset=False)
+    env.storage_bits[:] = env.sat.storage_capacity_bits  # full
+    close = env.up_close[0, 0, 0]
+    t0 = env.t[0]
+    obs, reward, term, trunc, info = env.step(np.zeros((1, 1), dtype=np.int64))
+    assert not info["captured"][0, 0] and reward[0] == 0.0
+    assert env.t[0] > t0
+    assert env.t[0] == pytest.approx(min(np.ceil(close), t0 + env.config.max_step_duration_s)) or env.t[0] >= close
+
+
+def test_every_capture_takes_at_least_one_tick():
+    env = VectorConstellation(small("cluster"), num_envs=2, seed=4, autoreset=False)
+    for act, obs, reward, term, trunc, info in play(env, 150, seed=8):
+        done = info["captured"].any(1)
+        assert (info["step_duration_s"][done] >= env.config.event_time_step_s - 1e-9).all()
