@@ -1,7 +1,7 @@
 """``make demo``: the whole pipeline on small defaults (about 5 minutes on 2 cores).
 
 1. baselines: random and greedy on the 4-satellite cluster, side by side;
-2. train MAPPO on the cluster (``EOMARL_DEMO_STEPS`` env steps, default 200,000);
+2. train MAPPO on the cluster (``EOMARL_DEMO_STEPS`` env steps, default 400,000);
 3. export the policy bundle (ONNX per satellite, torch-vs-ONNX parity on 10,000 observations);
 4. evaluate the trained run in-process next to the baselines;
 5. SITL: the simulator + 4 ``eomarl-flight`` processes over signed MAVLink, no faults;
@@ -37,7 +37,7 @@ def _run(title: str, argv: list[str]) -> None:
 
 
 def main() -> None:
-    steps = os.environ.get("EOMARL_DEMO_STEPS", "200000")
+    steps = os.environ.get("EOMARL_DEMO_STEPS", "400000")
     run, bundle = "runs/demo-mappo", "bundles/demo-mappo"
     _run("1/6 baselines", ["sim", "rollout", "cluster", "--policy", "random", "--policy", "greedy",
                            "--episodes", "4"])

@@ -43,12 +43,13 @@ def build_report(name: str, scenario: str, seed: int, episodes: list[EpisodeReco
         acts = np.concatenate([np.array(e.actions)[:, i] for e in episodes if e.actions])
         missed = int(sum(np.array(e.missed)[:, i].sum() for e in episodes if e.missed))
         sat_reward = float(sum(np.array(e.sat_reward)[:, i].sum() for e in episodes if e.sat_reward))
-        unique = int(sum((np.array(e.sat_reward)[:, i] > 0).sum() for e in episodes if e.sat_reward))
+        # first-time captures credited to this satellite (a target shared in one tick counts for each sharer)
+        rewarded = int(sum((np.array(e.sat_reward)[:, i] > 0).sum() for e in episodes if e.sat_reward))
         down = float(sum(np.array(e.downlinked_bits)[:, i].sum() for e in episodes if e.downlinked_bits))
         entry = {
             "sat_id": i,
             "capture_reward": sat_reward,
-            "unique_captures": unique,
+            "rewarded_captures": rewarded,
             "priority_captured": sat_reward,
             "downlinked_gb": down / 8e9,
             "failures": int(sum(bool(e.failed[i]) for e in episodes)),
@@ -124,14 +125,14 @@ def markdown(report: dict, images: list[str]) -> str:
     if "wall_s" in t:
         lines += [f"Wall time {t['wall_s']:.1f} s ({t['decisions_per_s']:.1f} decisions/s); forged messages sent "
                   f"{t['forged_sent']}, rejected by signing at the simulator {t['forged_rejected_by_sim']}.", ""]
-    cols = ["sat", "capture reward", "unique", "downlinked GB", "failures", "missed", "overrides", "restarts",
+    cols = ["sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "overrides", "restarts",
             "policy p50/p99 ms"]
     lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for s in report["satellites"]:
         ov = s.get("supervisor_overrides") or {}
         lat = (f"{s['policy_latency_p50_ms']:.3f} / {s['policy_latency_p99_ms']:.3f}"
                if s.get("policy_latency_p50_ms") is not None else "-")
-        lines.append(f"| {s['sat_id']} | {s['capture_reward']:.2f} | {s['unique_captures']} | "
+        lines.append(f"| {s['sat_id']} | {s['capture_reward']:.2f} | {s['rewarded_captures']} | "
                      f"{s['downlinked_gb']:.3f} | {s['failures']} | {s['missed_decisions']} | "
                      f"{', '.join(f'{k}: {v}' for k, v in ov.items()) or '0'} | {s.get('restarts', 0)} | {lat} |")
     lines += [""]
