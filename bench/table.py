@@ -48,7 +48,8 @@ def render() -> str:
         q = train["quality"]
         res = q["results"]
         out += ["", f"Quality: MAPPO trained {q['train_env_steps']:,} env steps ({q['train_wall_s']:.0f} s) on the "
-                f"cluster, {q['eval_episodes']} held-out episodes: return {res['mappo']['mean']['return']:.1f} vs greedy "
+                f"cluster, {q['eval_episodes']} held-out episodes: return {res['mappo']['mean']['return']:.1f} "
+                "vs greedy "
                 f"{res['greedy']['mean']['return']:.1f} and random {res['random']['mean']['return']:.1f} = "
                 f"**{q['mappo_over_greedy']:.2f} × greedy** ({q['mappo_over_random']:.2f} × random), "
                 f"failures {res['mappo']['mean']['failures']:.0f}. Target ≥ 1.10 × greedy with zero failures: "

@@ -61,7 +61,8 @@ def sitl_command(
         raise typer.Exit(code=130) from None
     t = report["total"]
     table = Table(title=f"mission {cfg.name} ({'in-process' if inprocess else 'SITL'})")
-    for col in ("sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "overrides", "restarts"):
+    for col in ("sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "overrides",
+                "restarts"):
         table.add_column(col, justify="right")
     for s in report["satellites"]:
         table.add_row(str(s["sat_id"]), f"{s['capture_reward']:.2f}", str(s["rewarded_captures"]),

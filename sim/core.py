@@ -672,7 +672,8 @@ class VectorConstellation:
 
     def info(self, mask: np.ndarray | None = None) -> dict:
         """Per-step information every API exposes: action masks, alive flags, env times [s]."""
-        return {"action_mask": self.action_masks() if mask is None else mask, "alive": self.alive.copy(), "time_s": self.t.copy()}
+        return {"action_mask": self.action_masks() if mask is None else mask, "alive": self.alive.copy(),
+                "time_s": self.t.copy()}
 
     def episode_stats(self) -> dict[str, np.ndarray]:
         """Running statistics of the current episode of every env (copies)."""

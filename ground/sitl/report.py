@@ -125,7 +125,8 @@ def markdown(report: dict, images: list[str]) -> str:
     if "wall_s" in t:
         lines += [f"Wall time {t['wall_s']:.1f} s ({t['decisions_per_s']:.1f} decisions/s); forged messages sent "
                   f"{t['forged_sent']}, rejected by signing at the simulator {t['forged_rejected_by_sim']}.", ""]
-    cols = ["sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "overrides", "restarts",
+    cols = ["sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "overrides",
+            "restarts",
             "policy p50/p99 ms"]
     lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for s in report["satellites"]:
