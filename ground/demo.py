@@ -1,4 +1,4 @@
-"""``make demo``: the whole pipeline on small defaults (about 5 minutes on 2 cores).
+"""``make demo``: the whole pipeline on small defaults (about 2-3 minutes on 2 cores).
 
 1. baselines: random and greedy on the 4-satellite cluster, side by side;
 2. train MAPPO on the cluster (``EOMARL_DEMO_STEPS`` env steps, default 400,000);
