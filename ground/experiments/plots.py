@@ -108,7 +108,8 @@ def plot_multi(study: Study, out: Path, name: str = "learning_curves.png") -> Pa
                 _draw(ax, curves[(cond.key, algo)], ALGO_COLORS[algo], ALGO_LABELS[algo])
         _refs(ax, base, cond.key, "black")
         ax.set_title(cond.label, fontsize=9)
-    return _finish(fig, axes, out / name, study.title)
+    title = f"{study.title.split(':')[0]}: learning curves" if study.evaluate_actions else study.title
+    return _finish(fig, axes, out / name, title)
 
 
 def plot_action_heatmaps(study: Study, out: Path) -> Path:
