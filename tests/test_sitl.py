@@ -10,9 +10,10 @@ import time
 import numpy as np
 import pytest
 
+from ground.io import pid_alive
 from ground.sitl.faults import FaultSpec, FaultSpecError, FaultyPipe
 from ground.sitl.inprocess import run_inprocess
-from ground.sitl.mission import SitlOptions, pid_alive, port_is_free, run_mission
+from ground.sitl.mission import SitlOptions, port_is_free, run_mission
 from ground.sitl.report import build_report, write_report
 from sim import get_scenario
 

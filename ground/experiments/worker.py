@@ -23,17 +23,7 @@ import numpy as np
 
 from ground import checkpoint as ckpt
 from ground.experiments.scheduler import EVAL_FILE, JOB_FILE, LOCK_FILE
-from ground.io import write_json_atomic
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+from ground.io import pid_alive, write_json_atomic
 
 
 def acquire_lock(run_dir: Path) -> bool:
@@ -47,7 +37,7 @@ def acquire_lock(run_dir: Path) -> bool:
                 pid = int(path.read_text().strip() or 0)
             except (OSError, ValueError):
                 pid = 0
-            if pid and pid != os.getpid() and _pid_alive(pid):
+            if pid and pid != os.getpid() and pid_alive(pid):
                 return False
             path.unlink(missing_ok=True)
             continue

@@ -13,7 +13,6 @@ get SIGTERM (then SIGKILL), sockets are closed.
 
 from __future__ import annotations
 
-import os
 import secrets
 import select
 import time
@@ -242,11 +241,3 @@ def port_is_free(port: int) -> bool:
     return True
 
 
-def pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
