@@ -233,6 +233,8 @@ class VectorConstellation:
     def _reset_envs(self, envs: np.ndarray) -> None:
         cfg, n, m = self.config, self.n, envs.size
         rnd = cfg.randomization
+        # one generator per env keeps env i's episodes independent of the batch size (batch == single
+        # env, element for element); a few vectorised draws per env, the window maths below is batched
         draws = [self._draw_episode(self._rngs[e]) for e in envs]
         z = np.stack([d["z"] for d in draws])
         lon = np.stack([d["lon"] for d in draws])
