@@ -19,49 +19,82 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.vec3 import cross, dot, matvec, norm, normalize, rmatvec
+
 NADIR, TARGET, SUN = 0, 1, 2
 """Pointing modes: boresight to nadir, to a ground target, or away from the Sun (panel on Sun)."""
 
-
-def _normalize(v: np.ndarray) -> np.ndarray:
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+# Layout: component-first (sim.vec3): vectors (3, *S), DCMs (3, 3, *S) with C[i] = body axis i.
 
 
 def pointing_frame(boresight: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """DCM body <- inertial with +z along ``boresight`` and +x toward ``reference`` (..., 3, 3).
+    """DCM body <- inertial with +z along ``boresight`` and +x toward ``reference``, (3, 3, *S).
 
     Falls back to a fixed inertial axis when the two are (nearly) parallel.
     """
-    z = _normalize(boresight)
-    ref = reference - np.sum(reference * z, axis=-1, keepdims=True) * z
-    small = np.linalg.norm(ref, axis=-1, keepdims=True) < 1e-6
-    alt = np.where(np.abs(z[..., :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
-    alt = alt - np.sum(alt * z, axis=-1, keepdims=True) * z
-    x = _normalize(np.where(small, alt, ref))
-    y = np.cross(z, x)
-    return np.stack([x, y, z], axis=-2)
+    z = normalize(boresight)
+    ref = reference - dot(reference, z) * z
+    length = norm(ref)
+    small = length < 1e-6
+    x = ref / np.maximum(length, 1e-300)
+    if small.any():  # rare: reference along the boresight
+        use_x = np.abs(z[0]) < 0.9
+        alt = np.stack([use_x, ~use_x, np.zeros_like(use_x)]).astype(np.float64)
+        alt = alt - dot(alt, z) * z
+        x = np.where(small, normalize(alt), x)
+    return np.stack([x, cross(z, x), z])
+
+
+def _antisymmetric_part(c_from: np.ndarray, c_to: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Trace and axial vector of R = C2 C1^T, R_ij = C2[i] . C1[j]: (tr R, (R23-R32, R31-R13, R12-R21))."""
+    def rel(i, j):
+        return dot(c_to[i], c_from[j])
+
+    trace = rel(0, 0) + rel(1, 1) + rel(2, 2)
+    return trace, np.stack([rel(1, 2) - rel(2, 1), rel(2, 0) - rel(0, 2), rel(0, 1) - rel(1, 0)])
+
+
+def rotation_angle_axis(c_from: np.ndarray, c_to: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Principal rotation angle [rad] and unit eigen-axis (body components) from c_from to c_to.
+
+    theta = atan2(|v|, tr R - 1) with |v| = 2 sin(theta) and tr R - 1 = 2 cos(theta) (Schaub &
+    Junkins Eq. 3.33): accurate near 0, where acos((tr R - 1) / 2) has ~1e-8 rad of rounding noise
+    (which would make a satellite already on its pointing "slew" by noise).
+    """
+    trace, v = _antisymmetric_part(c_from, c_to)
+    length = norm(v)
+    return np.arctan2(length, trace - 1.0), v / np.maximum(length, 1e-300)
 
 
 def rotation_angle(c_from: np.ndarray, c_to: np.ndarray) -> np.ndarray:
-    """Principal rotation angle [rad] between two DCMs (..., 3, 3)."""
-    trace = np.einsum("...ij,...ij->...", c_to, c_from)  # tr(C2 C1^T)
-    return np.arccos(np.clip(0.5 * (trace - 1.0), -1.0, 1.0))
+    """Principal rotation angle [rad] between two DCMs (3, 3, *S)."""
+    return rotation_angle_axis(c_from, c_to)[0]
+
+
+def rotation_axis(c_from: np.ndarray, c_to: np.ndarray) -> np.ndarray:
+    """Unit eigen-axis (body components, the same in both frames) of the rotation c_from -> c_to."""
+    return rotation_angle_axis(c_from, c_to)[1]
 
 
 def interpolate_attitude(c_from: np.ndarray, c_to: np.ndarray, fraction: np.ndarray) -> np.ndarray:
-    """Attitude a ``fraction`` of the way along the eigen-axis rotation from c_from to c_to."""
-    theta = rotation_angle(c_from, c_to)
-    axis = rotation_axis(c_from, c_to)
-    phi = (np.clip(fraction, 0.0, 1.0) * theta)[..., None, None]
-    k = np.zeros(axis.shape[:-1] + (3, 3))
-    k[..., 0, 1], k[..., 0, 2] = axis[..., 2], -axis[..., 1]
-    k[..., 1, 0], k[..., 1, 2] = -axis[..., 2], axis[..., 0]
-    k[..., 2, 0], k[..., 2, 1] = axis[..., 1], -axis[..., 0]
-    # DCM for a rotation phi about axis: I - sin(phi) [a x] + (1 - cos(phi)) [a x]^2 (Schaub & Junkins Eq. 3.60)
-    eye = np.eye(3)
-    step = eye + np.sin(phi) * k + (1 - np.cos(phi)) * (k @ k)
-    done = (fraction >= 1.0)[..., None, None] | (theta < 1e-9)[..., None, None]
-    return np.where(done, np.where((fraction >= 1.0)[..., None, None], c_to, c_from), step @ c_from)
+    """Attitude a ``fraction`` of the way along the eigen-axis rotation from c_from to c_to.
+
+    The partial rotation through phi about the unit axis a is
+    R(phi) = cos(phi) I + (1 - cos(phi)) a a^T - sin(phi) [a x] (Schaub & Junkins Eq. 3.60);
+    the result is R(phi) C_from, formed row by row.
+    """
+    theta, a = rotation_angle_axis(c_from, c_to)
+    phi = np.clip(fraction, 0.0, 1.0) * theta
+    cos_p, sin_p = np.cos(phi), np.sin(phi)
+    a_c = rmatvec(c_from, a)  # a^T C_from: a row vector
+    cross_rows = np.stack([  # rows of [a x] C_from
+        a[1] * c_from[2] - a[2] * c_from[1],
+        a[2] * c_from[0] - a[0] * c_from[2],
+        a[0] * c_from[1] - a[1] * c_from[0],
+    ])
+    step = cos_p * c_from + (1.0 - cos_p) * a[:, None] * a_c[None] - sin_p * cross_rows
+    at_end = fraction >= 1.0
+    return np.where(at_end, c_to, np.where(theta < 1e-9, c_from, step))
 
 
 def slew_time_s(theta: np.ndarray, max_rate: float | np.ndarray, max_accel: float | np.ndarray) -> np.ndarray:
@@ -76,16 +109,10 @@ def peak_slew_rate(theta: np.ndarray, max_rate: float | np.ndarray, max_accel: f
     return np.minimum(max_rate, np.sqrt(np.maximum(theta, 0.0) * max_accel))
 
 
-def wheel_speeds(c_body: np.ndarray, h_inertial: np.ndarray, body_rate: np.ndarray,
+def wheel_speeds(c_body: np.ndarray, h_inertial: np.ndarray, body_rate: np.ndarray | float,
                  inertia: np.ndarray, wheel_inertia: np.ndarray | float) -> np.ndarray:
-    """Wheel speeds [rad/s] (..., 3): (C H - I omega) / J_s, wheels along the body axes."""
-    h_body = np.einsum("...ij,...j->...i", c_body, h_inertial)
-    return (h_body - inertia * body_rate) / np.asarray(wheel_inertia)[..., None]
+    """Wheel speeds [rad/s] (3, *S): (C H - I omega) / J_s, wheels along the body axes.
 
-
-def rotation_axis(c_from: np.ndarray, c_to: np.ndarray) -> np.ndarray:
-    """Unit eigen-axis (body components, the same in both frames) of the rotation c_from -> c_to."""
-    rel = c_to @ np.swapaxes(c_from, -1, -2)
-    axis = np.stack([rel[..., 1, 2] - rel[..., 2, 1], rel[..., 2, 0] - rel[..., 0, 2],
-                     rel[..., 0, 1] - rel[..., 1, 0]], axis=-1)
-    return _normalize(axis)
+    ``inertia``: principal inertia [kg m^2] (3, ...) broadcasting against the batch.
+    """
+    return (matvec(c_body, h_inertial) - inertia * body_rate) / np.asarray(wheel_inertia)

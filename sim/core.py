@@ -19,6 +19,11 @@ Subsystem models: :mod:`sim.orbit` (J2 circular orbits), :mod:`sim.access` (wind
 :mod:`sim.attitude` (slews, wheels), power and storage below (SI units throughout).
 Observations are built by :func:`interfaces.observation.encode` from raw telemetry, exactly
 as the flight runtime builds them.
+
+Layout: vector and matrix state is stored component-first (:mod:`sim.vec3`: (3, B, N) and
+(3, 3, B, N)) and short per-satellite lists slot-first ((K, B, N)), so every hot-path
+operation runs over contiguous (B, N) arrays; the public attributes (``wheel_speed``,
+``h_inertial``, ``slew_c0``, ``up_tgt``, ...) are (B, N, ...) views of them.
 """
 
 from __future__ import annotations
@@ -37,17 +42,17 @@ from sim.attitude import (
     interpolate_attitude,
     peak_slew_rate,
     pointing_frame,
-    rotation_angle,
-    rotation_axis,
+    rotation_angle_axis,
     slew_time_s,
     wheel_speeds,
 )
 from sim.config import ScenarioConfig
 from sim.constants import R_EARTH_M
 from sim.ephemeris import earth_rotation_angle, gmst_rad, julian_date, sun_direction_eci
-from sim.orbit import CircularOrbits, central_angle_rad, ecef_to_eci, eci_state
+from sim.orbit import CircularOrbits, central_angle_rad, ecef_to_eci_components, eci_state_components
 from sim.scenarios import get_scenario
 from sim.stations import station_unit_vectors
+from sim.vec3 import dot, matvec, norm, to_first, to_last
 
 # task kinds (internal); CAPTURE covers every capture slot
 CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3
@@ -153,6 +158,7 @@ class VectorConstellation:
         self.obs_dim = self.spec.obs_dim
         self.n_actions = self.spec.n_actions
         self.sat = SatelliteArrays.from_config(cfg)
+        self._inertia = np.ascontiguousarray(self.sat.inertia.T)[:, None, :]  # (3, 1, N) component-first
         self.jd0 = julian_date(cfg.epoch_utc)
         self.theta0 = gmst_rad(self.jd0)
         self.orbits = build_orbits(cfg, self.theta0)
@@ -176,24 +182,29 @@ class VectorConstellation:
         self.gs_open, self.gs_close, _, _ = pack_windows(gs, n, sort_by="open", merge_overlaps=True)
         ecl = eclipse_windows(self._params, self.jd0, 0.0, self._duration)
         self.ecl_start, self.ecl_end, _, _ = pack_windows(ecl, n, sort_by="open")
+        # both lists are disjoint and sorted, so "the current or next window" is a pointer per satellite
+        self._gs = _WindowList(self.gs_open, self.gs_close)
+        self._ecl = _WindowList(self.ecl_start, self.ecl_end)
 
     def _alloc(self, width: int) -> None:
-        b, n, t = self.num_envs, self.n, self.config.num_targets
+        b, n, t, k = self.num_envs, self.n, self.config.num_targets, self.k
         self.w_open = np.full((b, n, width), np.inf)
         self.w_close = np.full((b, n, width), np.inf)
         self.w_tgt = np.full((b, n, width), -1, dtype=np.int64)
         self.w_count = np.zeros((b, n), dtype=np.int64)
-        self.tgt_ecef = np.zeros((b, t, 3))
+        self._tgt = np.zeros((3, b, t))  # target unit vectors, ECEF, component-first
         self.tgt_priority = np.zeros((b, t))
         self.imaged_any = np.zeros((b, t), dtype=bool)
         self.imaged_self = np.zeros((b, n, t), dtype=bool)
         self.t = np.zeros(b)
         self.battery_j = np.zeros((b, n))
         self.storage_bits = np.zeros((b, n))
-        self.h_inertial = np.zeros((b, n, 3))
-        self.torque_dist = np.zeros((b, n, 3))
+        self._h = np.zeros((3, b, n))  # total angular momentum, inertial [N m s]
+        self._torque = np.zeros((3, b, n))  # disturbance torque, inertial [N m]
         self.alive = np.ones((b, n), dtype=bool)
         self.ptr = np.zeros((b, n), dtype=np.int64)
+        self.gs_ptr = np.zeros((b, n), dtype=np.int64)
+        self.ecl_ptr = np.zeros((b, n), dtype=np.int64)
         self.task_active = np.zeros((b, n), dtype=bool)
         self.task_kind = np.full((b, n), CHARGE, dtype=np.int64)
         self.task_tgt = np.full((b, n), -1, dtype=np.int64)
@@ -202,17 +213,25 @@ class VectorConstellation:
         self.task_close_t = np.full((b, n), np.inf)
         self.mode = np.full((b, n), NADIR, dtype=np.int64)
         self.mode_tgt = np.zeros((b, n), dtype=np.int64)
-        self.slew_c0 = np.broadcast_to(np.eye(3), (b, n, 3, 3)).copy()
-        self.attitude_dcm = self.slew_c0.copy()  # body <- inertial DCM at the current time
+        eye = np.eye(3)[:, :, None, None]
+        self._c0 = np.broadcast_to(eye, (3, 3, b, n)).copy()  # DCM at the start of the last slew
+        self._att = self._c0.copy()  # body <- inertial DCM at the current time
         self.slew_start = np.zeros((b, n))
         self.slew_dur = np.zeros((b, n))
         self.slew_rate_peak = np.zeros((b, n))
-        self.slew_axis = np.zeros((b, n, 3))
-        self.up_tgt = np.full((b, n, self.k), -1, dtype=np.int64)
-        self.up_open = np.full((b, n, self.k), np.inf)
-        self.up_close = np.full((b, n, self.k), np.inf)
-        self.wheel_speed = np.zeros((b, n, 3))
+        self._axis = np.zeros((3, b, n))
+        self._up_tgt = np.full((k, b, n), -1, dtype=np.int64)
+        self._up_open = np.full((k, b, n), np.inf)
+        self._up_close = np.full((k, b, n), np.inf)
+        self._wheel = np.zeros((3, b, n))
         self._stats = {key: np.zeros(b) for key in _STAT_KEYS}
+        # flat-index bases: one integer gather instead of broadcast fancy indexing
+        self._bn = np.arange(b * n).reshape(b, n)
+        self._env_t_base = (np.arange(b) * t)[:, None]
+        self._sat_t_base = self._bn * t
+        self._kind_power = np.ascontiguousarray(self.sat.kind_power_w.T).reshape(-1)  # (4 * N,)
+        self._sat_idx = np.arange(n)
+        self._geometry()
 
     def _grow_windows(self, width: int) -> None:
         extra = width - self.w_open.shape[2]
@@ -220,6 +239,57 @@ class VectorConstellation:
         self.w_open = np.pad(self.w_open, pad, constant_values=np.inf)
         self.w_close = np.pad(self.w_close, pad, constant_values=np.inf)
         self.w_tgt = np.pad(self.w_tgt, pad, constant_values=-1)
+
+    # ------------------------------------------------------------------ (B, N, ...) views
+    @property
+    def tgt_ecef(self) -> np.ndarray:
+        """Target unit vectors in ECEF, (B, T, 3) (a view)."""
+        return to_last(self._tgt)
+
+    @property
+    def h_inertial(self) -> np.ndarray:
+        """Total angular momentum of each satellite in ECI [N m s], (B, N, 3) (a view)."""
+        return to_last(self._h)
+
+    @property
+    def torque_dist(self) -> np.ndarray:
+        """Constant disturbance torque (inertial) [N m], (B, N, 3) (a view)."""
+        return to_last(self._torque)
+
+    @property
+    def wheel_speed(self) -> np.ndarray:
+        """Reaction-wheel speeds [rad/s], (B, N, 3) (a view)."""
+        return to_last(self._wheel)
+
+    @property
+    def slew_c0(self) -> np.ndarray:
+        """DCM body <- inertial at the start of the last slew, (B, N, 3, 3) (a view)."""
+        return to_last(self._c0, 2)
+
+    @property
+    def attitude_dcm(self) -> np.ndarray:
+        """DCM body <- inertial now, (B, N, 3, 3) (a view)."""
+        return to_last(self._att, 2)
+
+    @property
+    def slew_axis(self) -> np.ndarray:
+        """Eigen-axis of the last slew (body), (B, N, 3) (a view)."""
+        return to_last(self._axis)
+
+    @property
+    def up_tgt(self) -> np.ndarray:
+        """Target id of each satellite's next K opportunities (-1: none), (B, N, K) (a view)."""
+        return to_last(self._up_tgt)
+
+    @property
+    def up_open(self) -> np.ndarray:
+        """Open time [s] of the next K opportunities, (B, N, K) (a view)."""
+        return to_last(self._up_open)
+
+    @property
+    def up_close(self) -> np.ndarray:
+        """Close time [s] of the next K opportunities, (B, N, K) (a view)."""
+        return to_last(self._up_close)
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict]:
@@ -240,7 +310,7 @@ class VectorConstellation:
         lon = np.stack([d["lon"] for d in draws])
         rho = np.sqrt(1.0 - z * z)
         pts = np.stack([rho * np.cos(lon), rho * np.sin(lon), z], axis=-1)  # (M, T, 3)
-        self.tgt_ecef[envs] = pts
+        self._tgt[:, envs] = to_first(pts)
         self.tgt_priority[envs] = np.stack([d["priority"] for d in draws])
         w_open, w_close, w_tgt, count = self._target_windows(pts)
         if w_open.shape[1] > self.w_open.shape[2]:
@@ -264,6 +334,8 @@ class VectorConstellation:
         self.imaged_self[envs] = False
         self.alive[envs] = True
         self.ptr[envs] = 0
+        self.gs_ptr[envs] = 0
+        self.ecl_ptr[envs] = 0
         self.task_active[envs] = False
         self.task_kind[envs] = CHARGE
         self.task_tgt[envs] = -1
@@ -272,16 +344,19 @@ class VectorConstellation:
         self.slew_dur[envs] = 0.0
         self.slew_start[envs] = 0.0
         self.slew_rate_peak[envs] = 0.0
-        c0 = self._mode_frames(envs, self.t[envs])
-        self.slew_c0[envs] = c0
-        # initial wheel speeds are body-frame; store the inertial total momentum they imply
+        self._geometry()
+        c0 = self._frames(self.mode, self.mode_tgt)[:, :, envs]
+        self._c0[:, :, envs] = c0
+        self._att[:, :, envs] = c0
+        # initial wheel speeds are body-frame; store the inertial total momentum they imply (H = C^T h_body)
         omega0 = np.stack([d["wheels"] for d in draws]) if rnd.wheel_speeds else np.zeros((m, n, 3))
-        h_body = omega0 * sat.wheel_inertia[None, :, None]
-        self.h_inertial[envs] = np.einsum("mnji,mnj->mni", c0, h_body)
-        self.torque_dist[envs] = np.stack([d["torque"] for d in draws]) if rnd.attitude_disturbance else 0.0
+        h_body = to_first(omega0) * sat.wheel_inertia
+        self._h[:, envs] = c0[0] * h_body[0] + c0[1] * h_body[1] + c0[2] * h_body[2]
+        self._torque[:, envs] = to_first(np.stack([d["torque"] for d in draws])) if rnd.attitude_disturbance else 0.0
+        self._wheel[:, envs] = wheel_speeds(c0, self._h[:, envs], 0.0, self._inertia, sat.wheel_inertia)
         for key in _STAT_KEYS:
             self._stats[key][envs] = 0.0
-        self._refresh(envs)
+        self._update_lists()
 
     def _target_windows(self, pts: np.ndarray):
         """Packed target windows of M envs' target sets (M, T, 3), computed in cache-sized chunks."""
@@ -318,42 +393,36 @@ class VectorConstellation:
         }
 
     # ------------------------------------------------------------------ geometry
-    def _sat_state(self, envs: np.ndarray | slice, t: np.ndarray):
-        """ECI position [m] and velocity direction of every satellite of ``envs`` at env times t."""
-        return eci_state(self._params, np.asarray(t)[:, None])
+    def _geometry_at(self, t: np.ndarray) -> _Geometry:
+        """Satellite, Sun and Earth-rotation geometry of every satellite at env times t (B,)."""
+        r_hat, v_hat = eci_state_components(self._params, t[:, None])
+        sun = to_first(sun_direction_eci(self.jd0 + t / 86400.0))[:, :, None]  # (3, B, 1)
+        return _Geometry(r_hat, v_hat, sun, earth_rotation_angle(self.theta0, t)[:, None])
 
-    def _sun(self, t: np.ndarray) -> np.ndarray:
-        return sun_direction_eci(self.jd0 + np.asarray(t) / 86400.0)
+    def _geometry(self) -> None:
+        """Cache the geometry at the current env times (reused by the next step's new tasks)."""
+        self._geo = self._geometry_at(self.t)
 
-    def _target_eci(self, envs, tgt: np.ndarray, t: np.ndarray) -> np.ndarray:
-        ecef = np.take_along_axis(self.tgt_ecef[envs], tgt.reshape(tgt.shape[0], -1, 1), axis=1)
-        theta = earth_rotation_angle(self.theta0, t)[:, None]
-        return ecef_to_eci(ecef, theta) * R_EARTH_M
+    def _boresight(self, geo: _Geometry, mode: np.ndarray, tgt: np.ndarray) -> np.ndarray:
+        """Imager boresight direction (not normalised), (3, B, N), for the given modes."""
+        r = geo.r_hat * self.orbits.a_m
+        ecef = self._tgt.reshape(3, -1)[:, self._env_t_base + np.maximum(tgt, 0)]
+        tgt_dir = ecef_to_eci_components(ecef, geo.theta) * R_EARTH_M - r
+        return np.where(mode == NADIR, -r, np.where(mode == TARGET, tgt_dir, -geo.sun))
 
-    def _boresight(self, envs, t, mode, tgt) -> tuple[np.ndarray, np.ndarray]:
-        """Imager boresight (not normalised) for the given modes at env times t, and the velocity direction."""
-        r, v = self._sat_state(envs, t)
-        tgt_dir = self._target_eci(envs, np.maximum(tgt, 0), t) - r
-        sun = np.broadcast_to(-self._sun(t)[:, None, :], r.shape)
-        bore = np.where((mode == NADIR)[..., None], -r, np.where((mode == TARGET)[..., None], tgt_dir, sun))
-        return bore, v
+    def _frames(self, mode: np.ndarray, tgt: np.ndarray, geo: _Geometry | None = None) -> np.ndarray:
+        """Pointing DCMs (3, 3, B, N) for the given modes (at the cached current geometry by default)."""
+        geo = self._geo if geo is None else geo
+        return pointing_frame(self._boresight(geo, mode, tgt), geo.v_hat)
 
-    def _frames(self, envs, t, mode, tgt) -> np.ndarray:
-        """Pointing DCMs (M, N, 3, 3) for the given modes at env times t."""
-        return pointing_frame(*self._boresight(envs, t, mode, tgt))
-
-    def _mode_frames(self, envs, t) -> np.ndarray:
-        return self._frames(envs, t, self.mode[envs], self.mode_tgt[envs])
-
-    def _attitude(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Current DCM of every satellite at env times t (following any slew in progress)."""
-        envs = slice(None)
-        target = self._mode_frames(envs, t)
+    def _attitude(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current DCM of every satellite (following any slew in progress) and its slew fraction."""
+        target = self._frames(self.mode, self.mode_tgt)
         with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(self.slew_dur > 0, (t[:, None] - self.slew_start) / self.slew_dur, 1.0)
+            frac = np.where(self.slew_dur > 0, (self.t[:, None] - self.slew_start) / self.slew_dur, 1.0)
         moving = frac < 1.0
         if moving.any():  # only satellites still slewing need the eigen-axis interpolation
-            target[moving] = interpolate_attitude(self.slew_c0[moving], target[moving], frac[moving])
+            target = np.where(moving, interpolate_attitude(self._c0, target, frac), target)
         return target, frac
 
     # ------------------------------------------------------------------ step
@@ -367,42 +436,42 @@ class VectorConstellation:
         t0 = self.t.copy()
         alive = self.alive
         is_cap = act < k
-        slot = np.clip(act, 0, k - 1)[..., None]
-        cap_tgt = np.take_along_axis(self.up_tgt, slot, -1)[..., 0]
-        cap_open = np.take_along_axis(self.up_open, slot, -1)[..., 0]
-        cap_close = np.take_along_axis(self.up_close, slot, -1)[..., 0]
+        slot = self._bn + np.minimum(act, k - 1) * (b * n)  # flat index into the (K, B, N) lists
+        cap_tgt = self._up_tgt.reshape(-1)[slot]
+        cap_open = self._up_open.reshape(-1)[slot]
+        cap_close = self._up_close.reshape(-1)[slot]
         invalid = is_cap & (cap_tgt < 0)
         kind = np.where(is_cap, CAPTURE, act - k + 1)
         kind = np.where(invalid, CHARGE, kind)
-        tgt = np.where(kind == CAPTURE, cap_tgt, -1)
+        is_capture = kind == CAPTURE
+        tgt = np.where(is_capture, cap_tgt, -1)
         same = self.task_active & (kind == self.task_kind) & (tgt == self.task_tgt)
         new = alive & ~same
 
         # --- start new tasks: pointing mode, slew, completion time
-        c_now = self.attitude_dcm  # computed when time last moved (same t0)
+        c_now = self._att  # computed when time last moved (same t0)
         # BSK-RL: capture points the imager at the target, downlink at nadir; charge and
         # desaturate point the solar panel at the Sun
-        new_mode = np.select([kind == CAPTURE, kind == DOWNLINK], [TARGET, NADIR], SUN)
-        new_mode_tgt = np.where(kind == CAPTURE, tgt, self.mode_tgt)
-        c_new = self._frames(slice(None), t0, new_mode, new_mode_tgt)
-        theta = rotation_angle(c_now, c_new)
+        new_mode = np.where(is_capture, TARGET, np.where(kind == DOWNLINK, NADIR, SUN))
+        new_mode_tgt = np.where(is_capture, tgt, self.mode_tgt)
+        c_new = self._frames(new_mode, new_mode_tgt)
+        theta, axis = rotation_angle_axis(c_now, c_new)
         repoint = new & ((new_mode != self.mode) | (new_mode_tgt != self.mode_tgt) | (theta > 1e-9))
         theta = np.where(repoint, theta, 0.0)
         dur = np.where(theta > 1e-9, slew_time_s(theta, sat.slew_rate, sat.slew_accel) + sat.settle_s, 0.0)
         peak = peak_slew_rate(theta, sat.slew_rate, sat.slew_accel)
-        axis = rotation_axis(c_now, c_new)
         # slew start: the stored momentum seen in the old and new body frames plus the slew's I*omega
-        h_rate = sat.inertia * (peak[..., None] * axis)
-        jw = sat.wheel_inertia[:, None]
-        w_start = np.abs((np.einsum("bnij,bnj->bni", c_now, self.h_inertial) - h_rate) / jw).max(-1)
-        w_end = np.abs((np.einsum("bnij,bnj->bni", c_new, self.h_inertial) - h_rate) / jw).max(-1)
+        h_rate = self._inertia * (peak * axis)
+        jw = sat.wheel_inertia
+        w_start = np.abs((matvec(c_now, self._h) - h_rate) / jw).max(0)
+        w_end = np.abs((matvec(c_new, self._h) - h_rate) / jw).max(0)
         slew_wheel_fail = repoint & (np.maximum(w_start, w_end) >= sat.wheel_limit_rad_s)
 
-        self.slew_c0 = np.where(repoint[..., None, None], c_now, self.slew_c0)
+        self._c0 = np.where(repoint, c_now, self._c0)
         self.slew_start = np.where(repoint, t0[:, None], self.slew_start)
         self.slew_dur = np.where(repoint, dur, self.slew_dur)
         self.slew_rate_peak = np.where(repoint, peak, self.slew_rate_peak)
-        self.slew_axis = np.where(repoint[..., None], axis, self.slew_axis)
+        self._axis = np.where(repoint, axis, self._axis)
         self.mode = np.where(new, new_mode, self.mode)
         self.mode_tgt = np.where(new, new_mode_tgt, self.mode_tgt)
 
@@ -417,9 +486,9 @@ class VectorConstellation:
         image_t = np.where(no_room, np.inf, image_t)
         cap_done_t = np.where(image_t <= cap_close, image_t, self._on_tick(cap_close))
         fixed_done_t = t0[:, None] + cfg.fixed_action_duration_s
-        self.task_done_t = np.where(new, np.where(kind == CAPTURE, cap_done_t, fixed_done_t), self.task_done_t)
-        self.task_image_t = np.where(new, np.where(kind == CAPTURE, image_t, np.inf), self.task_image_t)
-        self.task_close_t = np.where(new, np.where(kind == CAPTURE, cap_close, np.inf), self.task_close_t)
+        self.task_done_t = np.where(new, np.where(is_capture, cap_done_t, fixed_done_t), self.task_done_t)
+        self.task_image_t = np.where(new, np.where(is_capture, image_t, np.inf), self.task_image_t)
+        self.task_close_t = np.where(new, np.where(is_capture, cap_close, np.inf), self.task_close_t)
         self.task_kind = np.where(new, kind, self.task_kind)
         self.task_tgt = np.where(new, tgt, self.task_tgt)
         self.task_active = self.task_active | new
@@ -432,18 +501,20 @@ class VectorConstellation:
 
         # --- power (Eq.: dE/dt = P_solar - P_load; panel normal is -boresight)
         energy_in = self._solar_energy(t0, t1)
-        load = sat.idle_power_w + np.take_along_axis(
-            np.broadcast_to(sat.kind_power_w, (b, n, 4)), self.task_kind[..., None], -1)[..., 0]
+        load = sat.idle_power_w + self._kind_power[self.task_kind * n + self._sat_idx]
         energy_out = load * dt
         battery = self.battery_j + energy_in - energy_out
         battery_fail = alive & (battery <= 0.0)
         self.battery_j = np.where(alive, np.clip(battery, 0.0, sat.battery_capacity_j), self.battery_j)
 
         # --- storage: downlink drains inside a station window, captures add images
-        in_gs = _overlap(t0, t1, self.gs_open, self.gs_close)
-        downlinked = np.where(alive & (self.task_kind == DOWNLINK),
-                              np.minimum(self.storage_bits, sat.downlink_rate_bps * in_gs), 0.0)
-        self.storage_bits = self.storage_bits - downlinked
+        downlinking = alive & (self.task_kind == DOWNLINK)
+        if downlinking.any():
+            in_gs = _overlap(t0, t1, self.gs_open, self.gs_close)
+            downlinked = np.where(downlinking, np.minimum(self.storage_bits, sat.downlink_rate_bps * in_gs), 0.0)
+            self.storage_bits = self.storage_bits - downlinked
+        else:
+            downlinked = np.zeros((b, n))
         finished = alive & self.task_active & (self.task_done_t <= t1[:, None] + _EPS_S)
         cap_finished = finished & (self.task_kind == CAPTURE)
         window_ok = self.task_image_t <= self.task_close_t
@@ -452,29 +523,29 @@ class VectorConstellation:
         self.storage_bits = self.storage_bits + np.where(success, sat.image_bits, 0.0)
 
         # --- wheels: disturbance adds momentum, desaturation removes it
-        self.h_inertial = self.h_inertial + self.torque_dist * dt[..., None]
+        self._h = self._h + self._torque * dt
         desat_time = np.where(alive & (self.task_kind == DESATURATE), dt, 0.0)
-        h_norm = np.linalg.norm(self.h_inertial, axis=-1)
+        h_norm = norm(self._h)
         scale = np.where(h_norm > 0, np.maximum(0.0, 1.0 - sat.desat_torque * desat_time / np.maximum(h_norm, 1e-300)),
                          1.0)
-        self.h_inertial = self.h_inertial * scale[..., None]
+        self._h = self._h * scale
 
         # --- reward: first capture of a target by anyone; simultaneous captures share it
-        env_idx = np.arange(b)[:, None]
-        tgt_safe = np.maximum(self.task_tgt, 0)
-        first = success & ~self.imaged_any[env_idx, tgt_safe]
+        tgt_flat = self._env_t_base + np.maximum(self.task_tgt, 0)
+        first = success & ~self.imaged_any.reshape(-1)[tgt_flat]
         same_tgt = (self.task_tgt[:, :, None] == self.task_tgt[:, None, :]) & first[:, None, :]
         sharers = np.maximum(same_tgt.sum(-1), 1)
-        prio = self.tgt_priority[env_idx, tgt_safe]
+        prio = self.tgt_priority.reshape(-1)[tgt_flat]
         sat_capture_reward = np.where(first, prio / sharers, 0.0)
-        self.imaged_any[env_idx, tgt_safe] |= success
-        self.imaged_self[env_idx, np.arange(n)[None, :], tgt_safe] |= success
+        # only successes write: a scatter of False from another satellite of the env must not undo them
+        self.imaged_any.reshape(-1)[tgt_flat[success]] = True
+        self.imaged_self.reshape(-1)[(self._sat_t_base + np.maximum(self.task_tgt, 0))[success]] = True
         self.task_active = self.task_active & ~finished
 
         # --- advance time, refresh attitude/wheels, failures
         self.t = t1
-        self._refresh(slice(None))
-        wheel_fail = alive & (np.abs(self.wheel_speed).max(-1) >= sat.wheel_limit_rad_s)
+        self._refresh()
+        wheel_fail = alive & (np.abs(self._wheel).max(0) >= sat.wheel_limit_rad_s)
         failed = alive & (battery_fail | wheel_fail | slew_wheel_fail)
         self.alive = alive & ~failed
         n_failed = failed.sum(1)
@@ -542,31 +613,31 @@ class VectorConstellation:
         evaluated at the interval midpoint. Shadow time comes from the eclipse windows (exact).
         """
         sat = self.sat
-        mid = 0.5 * (t0 + t1)
-        pointed = np.where(self.mode == SUN, NADIR, self.mode)
-        bore, _ = self._boresight(slice(None), mid, pointed, self.mode_tgt)
-        bore = bore / np.linalg.norm(bore, axis=-1, keepdims=True)
-        cos_panel = np.maximum(0.0, -np.einsum("bnj,bj->bn", bore, self._sun(mid)))
-        slew_end = np.clip(self.slew_start + self.slew_dur, t0[:, None], t1[:, None])
+        geo = self._geometry_at(0.5 * (t0 + t1))
         sun_mode = self.mode == SUN
+        bore = self._boresight(geo, np.where(sun_mode, NADIR, self.mode), self.mode_tgt)
+        cos_panel = np.maximum(0.0, -dot(bore, geo.sun) / norm(bore))
+        slew_end = np.clip(self.slew_start + self.slew_dur, t0[:, None], t1[:, None])
         t_a = np.where(sun_mode, slew_end, t1[:, None])
         lit_before = _sunlit(t0[:, None], t_a, self.ecl_start, self.ecl_end)
         lit_after = _sunlit(t_a, t1[:, None], self.ecl_start, self.ecl_end)
         return sat.panel_peak_w * (lit_before * cos_panel + lit_after)
 
     # ------------------------------------------------------------------ observation
-    def _refresh(self, envs) -> None:
-        """Recompute wheel speeds and the next-K opportunity lists after time moved."""
-        if isinstance(envs, slice):
-            c, frac = self._attitude(self.t)
-            self.attitude_dcm = c
-            rate = np.where((frac < 1.0)[..., None], self.slew_rate_peak[..., None] * self.slew_axis, 0.0)
-            self.wheel_speed = wheel_speeds(c, self.h_inertial, rate, self.sat.inertia, self.sat.wheel_inertia)
-        else:
-            c = self.slew_c0[envs]
-            self.attitude_dcm[envs] = c
-            self.wheel_speed[envs] = wheel_speeds(c, self.h_inertial[envs], 0.0, self.sat.inertia,
-                                                  self.sat.wheel_inertia)
+    def _refresh(self) -> None:
+        """Recompute geometry, attitude, wheel speeds and the opportunity lists after time moved."""
+        self._geometry()
+        c, frac = self._attitude()
+        self._att = c
+        rate = np.where(frac < 1.0, self.slew_rate_peak * self._axis, 0.0)
+        self._wheel = wheel_speeds(c, self._h, rate, self._inertia, self.sat.wheel_inertia)
+        self._update_lists()
+
+    def _update_lists(self) -> None:
+        """Advance the window pointers (targets, stations, eclipses) to the current env times."""
+        t = self.t[:, None]
+        self.gs_ptr = self._gs.advance(self.gs_ptr, t)
+        self.ecl_ptr = self._ecl.advance(self.ecl_ptr, t)
         self._update_upcoming()
 
     def _update_upcoming(self) -> None:
@@ -578,58 +649,51 @@ class VectorConstellation:
         """
         b, n, width = self.w_close.shape
         close_flat = self.w_close.reshape(-1)
-        row_base = (np.arange(b * n) * width).reshape(b, n)
-        t = np.broadcast_to(self.t[:, None], (b, n))
-        step = np.arange(_POINTER_STEP)
-        while True:  # leading windows that closed: usually 0-2 per decision
-            pos = self.ptr[..., None] + step
-            closed = (close_flat[row_base[..., None] + np.minimum(pos, width - 1)] <= t[..., None]) & (pos < width)
-            passed = np.cumprod(closed, axis=-1).sum(-1)
+        row_base = self._bn * width
+        t = self.t[:, None]
+        step = np.arange(_POINTER_STEP)[:, None, None]
+        while True:  # leading windows that closed (a prefix: sorted by close): usually 0-2 per decision
+            pos = self.ptr + step
+            passed = ((close_flat[row_base + np.minimum(pos, width - 1)] <= t) & (pos < width)).sum(0)
             self.ptr = self.ptr + passed
             if not (passed == _POINTER_STEP).any():
                 break
-        tgt, wflat, has = self._list_from(self.ptr, row_base, t, _LOOKAHEAD)
-        short = ~has[..., -1] & (self.ptr + _LOOKAHEAD < self.w_count)
+        t_rows = np.broadcast_to(t, (b, n))
+        wflat, has = self._list_from(self.ptr, row_base, t_rows, self._bn, self.w_count, _LOOKAHEAD)
+        short = ~has[-1] & (self.ptr + _LOOKAHEAD < self.w_count)
         if short.any():  # many self-imaged windows ahead: look further for those rows only
             rows = np.nonzero(short)
-            tgt_w, wflat_w, has_w = self._list_from(self.ptr[rows], row_base[rows], t[rows], _LOOKAHEAD_WIDE,
-                                                    rows=rows)
-            wflat[rows], has[rows] = wflat_w, has_w
-        self.up_tgt = np.where(has, self.w_tgt.reshape(-1)[wflat], -1)
-        self.up_open = np.where(has, self.w_open.reshape(-1)[wflat], np.inf)
-        self.up_close = np.where(has, close_flat[wflat], np.inf)
+            wflat[:, rows[0], rows[1]], has[:, rows[0], rows[1]] = self._list_from(
+                self.ptr[rows], row_base[rows], t_rows[rows], self._bn[rows], self.w_count[rows], _LOOKAHEAD_WIDE)
+        self._up_tgt = np.where(has, self.w_tgt.reshape(-1)[wflat], -1)
+        self._up_open = np.where(has, self.w_open.reshape(-1)[wflat], np.inf)
+        self._up_close = np.where(has, close_flat[wflat], np.inf)
 
-    def _list_from(self, ptr, row_base, t, look, rows=None):
-        """First K usable windows in [ptr, ptr + look) per row: (targets, flat window index, found)."""
+    def _list_from(self, ptr, row_base, t, sat_row, count, look):
+        """First K usable windows in [ptr, ptr + look) per row: (flat window index, found), each (K, *S)."""
         width = self.w_close.shape[2]
-        pos = ptr[..., None] + np.arange(look)
-        flat = row_base[..., None] + np.minimum(pos, width - 1)
+        pos = ptr + np.arange(look).reshape((look,) + (1,) * ptr.ndim)  # (look, *S)
+        flat = row_base + np.minimum(pos, width - 1)
         tgt = self.w_tgt.reshape(-1)[flat]
-        n_t = self.imaged_self.shape[2]
-        if rows is None:
-            sat_row = np.arange(ptr.size).reshape(ptr.shape)
-            count = self.w_count
-        else:
-            sat_row = rows[0] * self.n + rows[1]
-            count = self.w_count[rows]
-        seen = self.imaged_self.reshape(-1)[(sat_row * n_t)[..., None] + np.maximum(tgt, 0)]
-        usable = (pos < count[..., None]) & (tgt >= 0) & ~seen & (self.w_close.reshape(-1)[flat] > t[..., None])
+        seen = self.imaged_self.reshape(-1)[sat_row * self.imaged_self.shape[2] + np.maximum(tgt, 0)]
+        usable = (pos < count) & (tgt >= 0) & ~seen & (self.w_close.reshape(-1)[flat] > t)
         # index of the (k+1)-th usable window = number of slots whose running count is <= k
-        running = np.cumsum(usable, axis=-1)
-        idx = (running[..., None, :] <= np.arange(self.k)[:, None]).sum(-1)  # (..., K)
+        running = np.cumsum(usable, axis=0)
+        ks = np.arange(self.k).reshape((self.k, 1) + (1,) * ptr.ndim)
+        idx = (running[None] <= ks).sum(1)  # (K, *S)
         has = idx < look
-        wflat = np.take_along_axis(flat, np.minimum(idx, look - 1), -1)
-        return tgt, wflat, has
+        wflat = np.take_along_axis(flat, np.minimum(idx, look - 1), 0)
+        return wflat, has
 
     def telemetry(self) -> SatelliteTelemetry:
         """Raw telemetry of every satellite, batch shape (B, N): the flight runtime's view."""
         b, n = self.num_envs, self.n
         t = np.broadcast_to(self.t[:, None], (b, n))
-        gs_o, gs_c = _next_window(self.t, self.gs_open, self.gs_close)
-        ec_o, ec_c = _next_window(self.t, self.ecl_start, self.ecl_end)
+        gs_o, gs_c = self._gs.current(self.gs_ptr)
+        ec_o, ec_c = self._ecl.current(self.ecl_ptr)
         sat = self.sat
-        prio = np.where(self.up_tgt >= 0,
-                        np.take_along_axis(self.tgt_priority[:, None, :], np.maximum(self.up_tgt, 0), -1), 0.0)
+        prio = np.where(self._up_tgt >= 0,
+                        self.tgt_priority.reshape(-1)[self._env_t_base + np.maximum(self._up_tgt, 0)], 0.0)
         return SatelliteTelemetry(
             battery_charge_j=self.battery_j.copy(),
             battery_capacity_j=np.broadcast_to(sat.battery_capacity_j, (b, n)),
@@ -638,7 +702,7 @@ class VectorConstellation:
             wheel_speed_rad_s=self.wheel_speed.copy(),
             wheel_speed_limit_rad_s=np.broadcast_to(sat.wheel_limit_rad_s, (b, n)),
             target_id=self.up_tgt.copy(),
-            target_priority=prio,
+            target_priority=to_last(prio),
             target_open_s=self.up_open.copy(),
             target_close_s=self.up_close.copy(),
             station_open_s=gs_o,
@@ -664,8 +728,9 @@ class VectorConstellation:
     def _mask(self, tel: SatelliteTelemetry) -> np.ndarray:
         mask = action_mask(tel)
         dead = ~self.alive
-        mask[dead] = False
-        mask[dead, self.k + 2] = True
+        if dead.any():
+            mask[dead] = False
+            mask[dead, self.k + 2] = True
         return mask
 
     def global_state(self, obs: np.ndarray | None = None) -> np.ndarray:
@@ -686,6 +751,44 @@ _STAT_KEYS = ("return", "unique_captures", "priority_captured", "captures", "dow
               "steps", "invalid_actions", "sim_time_s")
 
 
+@dataclass(frozen=True)
+class _Geometry:
+    """Geometry at env times t: unit position and velocity (3, B, N), Sun (3, B, 1), sidereal angle (B, 1) [rad]."""
+
+    r_hat: np.ndarray
+    v_hat: np.ndarray
+    sun: np.ndarray
+    theta: np.ndarray
+
+
+class _WindowList:
+    """Disjoint windows sorted by time, one row per satellite (N, W); +inf padding.
+
+    A pointer per (env, satellite) marks the current-or-next window (the first with close > t):
+    env times only grow within an episode, so it only moves forward.
+    """
+
+    def __init__(self, w_open: np.ndarray, w_close: np.ndarray) -> None:
+        self.width = w_open.shape[1]
+        self.base = np.arange(w_open.shape[0]) * self.width
+        self.open = w_open.reshape(-1)
+        self.close = w_close.reshape(-1)
+
+    def advance(self, ptr: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Move the pointers (B, N) past every window closed by the env times t (B, 1)."""
+        while True:
+            passed = (self.close[self.base + np.minimum(ptr, self.width - 1)] <= t) & (ptr < self.width)
+            if not passed.any():
+                return ptr
+            ptr = ptr + passed
+
+    def current(self, ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(open, close) [s] of the current-or-next window; (+inf, +inf) when none is left."""
+        idx = self.base + np.minimum(ptr, self.width - 1)
+        left = ptr < self.width
+        return np.where(left, self.open[idx], np.inf), np.where(left, self.close[idx], np.inf)
+
+
 def _tile_params(p, m: int):
     from sim.orbit import OrbitParams
 
@@ -694,21 +797,24 @@ def _tile_params(p, m: int):
 
 def _overlap(t0: np.ndarray, t1: np.ndarray, w_open: np.ndarray, w_close: np.ndarray) -> np.ndarray:
     """Seconds of [t0, t1] (per env) inside the windows (N, W) of each satellite -> (B, N)."""
-    lo = np.maximum(w_open[None], t0[:, None, None])
-    hi = np.minimum(w_close[None], t1[:, None, None])
-    return np.clip(hi - lo, 0.0, None).sum(-1)
+    lo = np.maximum(w_open.T[:, None, :], t0[None, :, None])  # (W, B, N)
+    hi = np.minimum(w_close.T[:, None, :], t1[None, :, None])
+    return np.clip(hi - lo, 0.0, None).sum(0)
 
 
 def _sunlit(t_a: np.ndarray, t_b: np.ndarray, ecl_start: np.ndarray, ecl_end: np.ndarray) -> np.ndarray:
     """Seconds of [t_a, t_b] (B, N) outside every eclipse window (N, E)."""
-    lo = np.maximum(ecl_start[None], t_a[..., None])
-    hi = np.minimum(ecl_end[None], t_b[..., None])
-    shadow = np.clip(hi - lo, 0.0, None).sum(-1)
+    lo = np.maximum(ecl_start.T[:, None, :], t_a)  # (E, B, N)
+    hi = np.minimum(ecl_end.T[:, None, :], t_b)
+    shadow = np.clip(hi - lo, 0.0, None).sum(0)
     return np.maximum(t_b - t_a, 0.0) - shadow
 
 
 def _next_window(t: np.ndarray, w_open: np.ndarray, w_close: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Current-or-next window (close > t) of each satellite; (+inf, +inf) if none. (B, N) each."""
+    """Current-or-next window (close > t) of each satellite; (+inf, +inf) if none. (B, N) each.
+
+    Reference form of :class:`_WindowList` (tests compare the two).
+    """
     ahead = w_close[None] > t[:, None, None]  # (B, N, W), windows sorted by open
     has = ahead.any(-1)
     pos = np.argmax(ahead, axis=-1)

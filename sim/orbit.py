@@ -111,6 +111,21 @@ def eci_state(p: OrbitParams, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return r_hat * np.asarray(p.a)[..., None], v_hat
 
 
+def eci_state_components(p: OrbitParams, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit position and unit velocity in ECI, component-first (3, *broadcast(p, t)) (see sim.vec3).
+
+    The same circular-orbit model as :func:`eci_state`: the position is the radial unit vector
+    at argument of latitude u and node angle Omega (Vallado Eq. 2-100 with e = 0).
+    """
+    u = p.u0 + p.ud * t
+    node = p.raan0 + p.raan_d * t
+    cu, su = np.cos(u), np.sin(u)
+    cn, sn = np.cos(node), np.sin(node)
+    r_hat = np.stack([cu * cn - su * p.ci * sn, cu * sn + su * p.ci * cn, su * p.si])
+    v_hat = np.stack([-su * cn - cu * p.ci * sn, -su * sn + cu * p.ci * cn, cu * p.si])
+    return r_hat, v_hat
+
+
 def ecef_unit_and_rate(p: OrbitParams, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sub-satellite unit vector in ECEF and its time derivative [1/s] at times ``t``."""
     u = p.u0 + p.ud * t
@@ -126,6 +141,13 @@ def ecef_to_eci(vec_ecef: np.ndarray, theta_rad: np.ndarray) -> np.ndarray:
     c, s = np.cos(theta_rad), np.sin(theta_rad)
     x, y, z = vec_ecef[..., 0], vec_ecef[..., 1], vec_ecef[..., 2]
     return np.stack([c * x - s * y, s * x + c * y, np.broadcast_to(z, np.broadcast(c, z).shape)], axis=-1)
+
+
+def ecef_to_eci_components(vec_ecef: np.ndarray, theta_rad: np.ndarray) -> np.ndarray:
+    """:func:`ecef_to_eci` for component-first vectors (3, *S)."""
+    c, s = np.cos(theta_rad), np.sin(theta_rad)
+    x, y, z = vec_ecef
+    return np.stack([c * x - s * y, s * x + c * y, np.broadcast_to(z, np.broadcast(c, z).shape)])
 
 
 def central_angle_rad(a_m: float | np.ndarray, min_elevation_rad: float) -> np.ndarray:

@@ -251,3 +251,33 @@ def test_every_capture_takes_at_least_one_tick():
     for act, obs, reward, term, trunc, info in play(env, 150, seed=8):
         done = info["captured"].any(1)
         assert (info["step_duration_s"][done] >= env.config.event_time_step_s - 1e-9).all()
+
+
+def test_no_target_pays_twice_in_an_episode():
+    # regression: imaged flags were set by a scatter in which a teammate's unfinished capture of the
+    # same target (False) could overwrite the finishing satellite's True, so the target paid again later
+    env = VectorConstellation(small("cluster"), num_envs=4, seed=0)
+    imaged = [set() for _ in range(4)]
+    repeats = 0
+    for act, obs, reward, term, trunc, info in play(env, 400, seed=1):
+        for e, s in zip(*np.nonzero(info["captured"]), strict=True):
+            tgt = int(info["captured_target"][e, s])
+            if tgt in imaged[e]:
+                repeats += 1
+                assert info["sat_capture_reward"][e, s] == 0.0, f"target {tgt} of env {e} paid twice"
+        for e, s in zip(*np.nonzero(info["captured"]), strict=True):
+            imaged[e].add(int(info["captured_target"][e, s]))
+        for e in np.nonzero(info["episode_done"])[0]:
+            imaged[e] = set()
+    assert repeats > 0  # the case is exercised: teammates do re-image targets
+
+
+def test_window_pointers_match_a_scan_of_all_windows():
+    env = VectorConstellation(small("walker", episode_duration_s=11400.0), num_envs=3, seed=4)
+    for act, obs, reward, term, trunc, info in play(env, 300, seed=2):
+        tel = env.telemetry()
+        for (w_open, w_close), got in (((env.gs_open, env.gs_close), (tel.station_open_s, tel.station_close_s)),
+                                       ((env.ecl_start, env.ecl_end), (tel.eclipse_start_s, tel.eclipse_end_s))):
+            want = _next_window(env.t, w_open, w_close)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])

@@ -1,0 +1,52 @@
+"""Component-first 3-vector and 3x3-matrix algebra for the batched simulator.
+
+Vectors are arrays shaped (3, *batch) and matrices (3, 3, *batch): each component is one
+contiguous array over the batch axes (env, satellite). A dot product is then three
+multiply-adds over (B, N) arrays instead of a reduction along a length-3 trailing axis,
+which numpy runs 5-10x slower (bench/sim_bench.py measures the simulator built on this).
+Matrices are indexed ``m[row, column]``; a DCM's rows are the body axes in the outer frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a . b over the component axis: (3, *S) x (3, *S) -> S."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def norm(a: np.ndarray) -> np.ndarray:
+    """Euclidean length, (3, *S) -> S."""
+    return np.sqrt(dot(a, a))
+
+
+def normalize(a: np.ndarray) -> np.ndarray:
+    """Unit vectors (a zero vector stays zero)."""
+    return a / np.maximum(norm(a), 1e-300)
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b, (3, *S)."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def matvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """M v: (3, 3, *S) x (3, *S) -> (3, *S)."""
+    return m[:, 0] * v[0] + m[:, 1] * v[1] + m[:, 2] * v[2]
+
+
+def rmatvec(m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """M^T v (the rows of M weighted by v): (3, 3, *S) x (3, *S) -> (3, *S)."""
+    return m[0] * v[0] + m[1] * v[1] + m[2] * v[2]
+
+
+def to_last(a: np.ndarray, ndim: int = 1) -> np.ndarray:
+    """View with the ``ndim`` leading component axes moved last: (3, *S) -> (*S, 3)."""
+    return np.moveaxis(a, tuple(range(ndim)), tuple(range(-ndim, 0)))
+
+
+def to_first(a: np.ndarray, ndim: int = 1) -> np.ndarray:
+    """Inverse of :func:`to_last`: (*S, 3) -> (3, *S) (a view)."""
+    return np.moveaxis(a, tuple(range(-ndim, 0)), tuple(range(ndim)))
