@@ -25,6 +25,7 @@ The global state for centralised critics is the concatenation of the N local obs
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -173,8 +174,17 @@ def field_bounds(spec: ObservationSpec) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _time_feature(when: np.ndarray, now: np.ndarray, scale: float) -> np.ndarray:
+    """(when - now) / scale clipped to [TIME_LOW, TIME_HIGH]; NaN and +inf map to TIME_HIGH, -inf to TIME_LOW."""
     rel = (np.asarray(when, dtype=np.float64) - now) / scale
-    return np.clip(np.nan_to_num(rel, nan=TIME_HIGH, posinf=TIME_HIGH, neginf=TIME_LOW), TIME_LOW, TIME_HIGH)
+    return np.fmin(np.maximum(rel, TIME_LOW), TIME_HIGH)  # maximum keeps NaN, fmin turns it into TIME_HIGH
+
+
+@functools.lru_cache(maxsize=32)
+def _bounds(spec: ObservationSpec) -> tuple[np.ndarray, np.ndarray]:
+    low, high = field_bounds(spec)
+    low.setflags(write=False)
+    high.setflags(write=False)
+    return low, high
 
 
 def encode(tel: SatelliteTelemetry, spec: ObservationSpec = DEFAULT_SPEC) -> np.ndarray:
@@ -207,9 +217,11 @@ def encode(tel: SatelliteTelemetry, spec: ObservationSpec = DEFAULT_SPEC) -> np.
         columns[f"target_{i}_priority"] = prio[..., i]
         columns[f"target_{i}_open"] = t_open[..., i]
         columns[f"target_{i}_close"] = t_close[..., i]
-    out = np.stack([np.broadcast_to(columns[f], now.shape) for f in spec.fields], axis=-1)
-    low, high = field_bounds(spec)
-    return np.clip(out.astype(np.float32, copy=False), low, high)
+    out = np.empty(now.shape + (spec.obs_dim,), dtype=np.float32)
+    for j, f in enumerate(spec.fields):
+        out[..., j] = columns[f]  # float64 -> float32 rounding, as astype
+    low, high = _bounds(spec)
+    return np.clip(out, low, high, out=out)
 
 
 def action_mask(tel: SatelliteTelemetry) -> np.ndarray:

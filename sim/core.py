@@ -192,7 +192,7 @@ class VectorConstellation:
         self.w_close = np.full((b, n, width), np.inf)
         self.w_tgt = np.full((b, n, width), -1, dtype=np.int64)
         self.w_count = np.zeros((b, n), dtype=np.int64)
-        self._tgt = np.zeros((3, b, t))  # target unit vectors, ECEF, component-first
+        self.tgt_ecef = np.zeros((b, t, 3))  # target unit vectors, ECEF
         self.tgt_priority = np.zeros((b, t))
         self.imaged_any = np.zeros((b, t), dtype=bool)
         self.imaged_self = np.zeros((b, n, t), dtype=bool)
@@ -213,6 +213,7 @@ class VectorConstellation:
         self.task_close_t = np.full((b, n), np.inf)
         self.mode = np.full((b, n), NADIR, dtype=np.int64)
         self.mode_tgt = np.zeros((b, n), dtype=np.int64)
+        self._mode_ecef = np.zeros((3, b, n))  # ECEF unit vector of each mode_tgt
         eye = np.eye(3)[:, :, None, None]
         self._c0 = np.broadcast_to(eye, (3, 3, b, n)).copy()  # DCM at the start of the last slew
         self._att = self._c0.copy()  # body <- inertial DCM at the current time
@@ -241,11 +242,6 @@ class VectorConstellation:
         self.w_tgt = np.pad(self.w_tgt, pad, constant_values=-1)
 
     # ------------------------------------------------------------------ (B, N, ...) views
-    @property
-    def tgt_ecef(self) -> np.ndarray:
-        """Target unit vectors in ECEF, (B, T, 3) (a view)."""
-        return to_last(self._tgt)
-
     @property
     def h_inertial(self) -> np.ndarray:
         """Total angular momentum of each satellite in ECI [N m s], (B, N, 3) (a view)."""
@@ -310,7 +306,7 @@ class VectorConstellation:
         lon = np.stack([d["lon"] for d in draws])
         rho = np.sqrt(1.0 - z * z)
         pts = np.stack([rho * np.cos(lon), rho * np.sin(lon), z], axis=-1)  # (M, T, 3)
-        self._tgt[:, envs] = to_first(pts)
+        self.tgt_ecef[envs] = pts
         self.tgt_priority[envs] = np.stack([d["priority"] for d in draws])
         w_open, w_close, w_tgt, count = self._target_windows(pts)
         if w_open.shape[1] > self.w_open.shape[2]:
@@ -345,7 +341,8 @@ class VectorConstellation:
         self.slew_start[envs] = 0.0
         self.slew_rate_peak[envs] = 0.0
         self._geometry()
-        c0 = self._frames(self.mode, self.mode_tgt)[:, :, envs]
+        self._mode_ecef[:, envs] = self.tgt_ecef[envs, 0].T[:, :, None]  # mode_tgt = 0
+        c0 = self._frames(self.mode, self._mode_ecef)[:, :, envs]
         self._c0[:, :, envs] = c0
         self._att[:, :, envs] = c0
         # initial wheel speeds are body-frame; store the inertial total momentum they imply (H = C^T h_body)
@@ -403,21 +400,25 @@ class VectorConstellation:
         """Cache the geometry at the current env times (reused by the next step's new tasks)."""
         self._geo = self._geometry_at(self.t)
 
-    def _boresight(self, geo: _Geometry, mode: np.ndarray, tgt: np.ndarray) -> np.ndarray:
-        """Imager boresight direction (not normalised), (3, B, N), for the given modes."""
+    def _target_ecef(self, tgt: np.ndarray) -> np.ndarray:
+        """ECEF unit vectors (3, B, N) of target ids (B, N) (-1 reads target 0; callers mask it)."""
+        rows = self.tgt_ecef.reshape(-1, 3)[self._env_t_base + np.maximum(tgt, 0)]  # (B, N, 3): one row per target
+        return np.ascontiguousarray(to_first(rows))
+
+    def _boresight(self, geo: _Geometry, mode: np.ndarray, tgt_ecef: np.ndarray) -> np.ndarray:
+        """Imager boresight direction (not normalised), (3, B, N), for the given modes and targets."""
         r = geo.r_hat * self.orbits.a_m
-        ecef = self._tgt.reshape(3, -1)[:, self._env_t_base + np.maximum(tgt, 0)]
-        tgt_dir = ecef_to_eci_components(ecef, geo.theta) * R_EARTH_M - r
+        tgt_dir = ecef_to_eci_components(tgt_ecef, geo.theta) * R_EARTH_M - r
         return np.where(mode == NADIR, -r, np.where(mode == TARGET, tgt_dir, -geo.sun))
 
-    def _frames(self, mode: np.ndarray, tgt: np.ndarray, geo: _Geometry | None = None) -> np.ndarray:
+    def _frames(self, mode: np.ndarray, tgt_ecef: np.ndarray, geo: _Geometry | None = None) -> np.ndarray:
         """Pointing DCMs (3, 3, B, N) for the given modes (at the cached current geometry by default)."""
         geo = self._geo if geo is None else geo
-        return pointing_frame(self._boresight(geo, mode, tgt), geo.v_hat)
+        return pointing_frame(self._boresight(geo, mode, tgt_ecef), geo.v_hat)
 
     def _attitude(self) -> tuple[np.ndarray, np.ndarray]:
         """Current DCM of every satellite (following any slew in progress) and its slew fraction."""
-        target = self._frames(self.mode, self.mode_tgt)
+        target = self._frames(self.mode, self._mode_ecef)
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where(self.slew_dur > 0, (self.t[:, None] - self.slew_start) / self.slew_dur, 1.0)
         moving = frac < 1.0
@@ -454,7 +455,8 @@ class VectorConstellation:
         # desaturate point the solar panel at the Sun
         new_mode = np.where(is_capture, TARGET, np.where(kind == DOWNLINK, NADIR, SUN))
         new_mode_tgt = np.where(is_capture, tgt, self.mode_tgt)
-        c_new = self._frames(new_mode, new_mode_tgt)
+        new_ecef = self._target_ecef(new_mode_tgt)
+        c_new = self._frames(new_mode, new_ecef)
         theta, axis = rotation_angle_axis(c_now, c_new)
         repoint = new & ((new_mode != self.mode) | (new_mode_tgt != self.mode_tgt) | (theta > 1e-9))
         theta = np.where(repoint, theta, 0.0)
@@ -474,6 +476,7 @@ class VectorConstellation:
         self._axis = np.where(repoint, axis, self._axis)
         self.mode = np.where(new, new_mode, self.mode)
         self.mode_tgt = np.where(new, new_mode_tgt, self.mode_tgt)
+        self._mode_ecef = np.where(new, new_ecef, self._mode_ecef)
 
         beyond_tol = theta - sat.tolerance_rad
         ready = t0[:, None] + np.where(
@@ -615,7 +618,7 @@ class VectorConstellation:
         sat = self.sat
         geo = self._geometry_at(0.5 * (t0 + t1))
         sun_mode = self.mode == SUN
-        bore = self._boresight(geo, np.where(sun_mode, NADIR, self.mode), self.mode_tgt)
+        bore = self._boresight(geo, np.where(sun_mode, NADIR, self.mode), self._mode_ecef)
         cos_panel = np.maximum(0.0, -dot(bore, geo.sun) / norm(bore))
         slew_end = np.clip(self.slew_start + self.slew_dur, t0[:, None], t1[:, None])
         t_a = np.where(sun_mode, slew_end, t1[:, None])
@@ -658,25 +661,25 @@ class VectorConstellation:
             self.ptr = self.ptr + passed
             if not (passed == _POINTER_STEP).any():
                 break
-        t_rows = np.broadcast_to(t, (b, n))
-        wflat, has = self._list_from(self.ptr, row_base, t_rows, self._bn, self.w_count, _LOOKAHEAD)
+        wflat, has = self._list_from(self.ptr, row_base, self._bn, self.w_count, _LOOKAHEAD)
         short = ~has[-1] & (self.ptr + _LOOKAHEAD < self.w_count)
         if short.any():  # many self-imaged windows ahead: look further for those rows only
             rows = np.nonzero(short)
             wflat[:, rows[0], rows[1]], has[:, rows[0], rows[1]] = self._list_from(
-                self.ptr[rows], row_base[rows], t_rows[rows], self._bn[rows], self.w_count[rows], _LOOKAHEAD_WIDE)
+                self.ptr[rows], row_base[rows], self._bn[rows], self.w_count[rows], _LOOKAHEAD_WIDE)
         self._up_tgt = np.where(has, self.w_tgt.reshape(-1)[wflat], -1)
         self._up_open = np.where(has, self.w_open.reshape(-1)[wflat], np.inf)
         self._up_close = np.where(has, close_flat[wflat], np.inf)
 
-    def _list_from(self, ptr, row_base, t, sat_row, count, look):
+    def _list_from(self, ptr, row_base, sat_row, count, look):
         """First K usable windows in [ptr, ptr + look) per row: (flat window index, found), each (K, *S)."""
         width = self.w_close.shape[2]
         pos = ptr + np.arange(look).reshape((look,) + (1,) * ptr.ndim)  # (look, *S)
         flat = row_base + np.minimum(pos, width - 1)
         tgt = self.w_tgt.reshape(-1)[flat]
         seen = self.imaged_self.reshape(-1)[sat_row * self.imaged_self.shape[2] + np.maximum(tgt, 0)]
-        usable = (pos < count) & (tgt >= 0) & ~seen & (self.w_close.reshape(-1)[flat] > t)
+        # windows at or past the pointer are still open: they are sorted by close time
+        usable = (pos < count) & (tgt >= 0) & ~seen
         # index of the (k+1)-th usable window = number of slots whose running count is <= k
         running = np.cumsum(usable, axis=0)
         ks = np.arange(self.k).reshape((self.k, 1) + (1,) * ptr.ndim)
