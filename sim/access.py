@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.ephemeris import sun_direction_eci
-from sim.orbit import OrbitParams, ecef_unit_and_rate, eci_unit
+from sim.orbit import OrbitParams, eci_unit
 
 _NEWTON_STEPS = 3
 
@@ -72,37 +72,39 @@ def point_windows(
     # revolutions covering [t_start - pad, t_end + pad]
     pad = 2.0 * lam / params.ud.min() + 60.0
     u0, ud = params.u0[:, None, None], params.ud[:, None, None]
-    k_lo = np.floor((ud * (t_start_s - pad) + u0 - branches) / (2 * np.pi)).min()
-    k_hi = np.ceil((ud * (t_end_s + pad) + u0 - branches) / (2 * np.pi)).max()
-    revs = np.arange(int(k_lo), int(k_hi) + 1)
-    t_all = (branches[..., None] - u0[..., None] + 2 * np.pi * revs) / ud[..., None]  # (R, P, 2, revs)
-    lon_sat = params.l0[:, None, None, None] + params.ld[:, None, None, None] * t_all + along[..., None]
-    dlon = np.abs((lon_sat - lon[..., None, None] + np.pi) % (2 * np.pi) - np.pi)
-    # cheap, conservative prefilter: distance along the parallel x sin(gamma) ~ distance to the track
-    arc = dlon * np.cos(lat)[..., None, None] * np.maximum(0.8 * sin_gamma[..., None] - 0.05, 0.0)
-    ok = keep[..., None] & (t_all >= t_start_s - pad) & (t_all <= t_end_s + pad) & (arc <= 1.3 * lam + 0.01)
-    r_c, p_c, b_c, k_c = np.nonzero(ok)
-    t_c = t_all[r_c, p_c, b_c, k_c]
-    q = points_ecef[row_group[r_c], p_c]
-    sub = _take(params, r_c)
-
+    k_lo = np.floor((ud * (t_start_s - pad) + u0 - branches) / (2 * np.pi))
+    k_hi = np.ceil((ud * (t_end_s + pad) + u0 - branches) / (2 * np.pi))
+    revs = np.arange(int(k_lo.min()), int(k_hi.max()) + 1)
+    # cheap, conservative prefilter: distance along the parallel x sin(gamma) ~ distance to the track,
+    # i.e. |dlon| <= limit. Over revolutions the crossing longitude moves by a fixed step, so the grid
+    # (row, point, branch, revolution) costs a multiply-add and a wrap; the exact test runs on survivors.
+    arc_limit = 1.3 * lam + 0.01
+    slope = np.cos(lat)[..., None] * np.maximum(0.8 * sin_gamma - 0.05, 0.0)  # (R, P, 1)
+    with np.errstate(divide="ignore"):
+        dlon_limit = np.where(slope > 0, arc_limit / slope, np.inf) + 1e-4  # float32 rounding slack
+    dlon_limit = np.where(keep, dlon_limit, -1.0).astype(np.float32)  # unreachable / duplicate branch: never
+    ld = params.ld[:, None, None]
+    lon_0 = params.l0[:, None, None] + ld * (branches - u0) / ud + along - lon[..., None]  # revolution 0
+    lon_step = (ld * 2 * np.pi / ud)[..., None].astype(np.float32)  # (R, 1, 1, 1): shift per revolution
+    rel = lon_0.astype(np.float32)[..., None] + lon_step * revs.astype(np.float32)
+    rel -= np.float32(2 * np.pi) * np.rint(rel * np.float32(1 / (2 * np.pi)))
+    grid = np.abs(rel, out=rel) <= dlon_limit[..., None]
+    r_c, p_c, b_c, k_c = np.unravel_index(np.flatnonzero(grid), grid.shape)
+    # crossing times; the revolution grid spans every row's range, so trim to the interval
+    t_c = (branches[r_c, p_c, b_c] - params.u0[r_c] + 2 * np.pi * revs[k_c]) / params.ud[r_c]
+    ok = (t_c >= t_start_s - pad) & (t_c <= t_end_s + pad)
+    r_c, p_c, t_c = r_c[ok], p_c[ok], t_c[ok]
     # great-circle model at the crossing: cheap prefilter and quadratic window edges
-    p0, v = ecef_unit_and_rate(sub, t_c)
-    w2 = np.einsum("ij,ij->i", v, v)
-    a = np.einsum("ij,ij->i", p0, q)
-    b = np.einsum("ij,ij->i", v, q)
+    pas = _Passes.of(params, r_c, points_ecef[row_group[r_c], p_c])
+    a, b, w2, triple = pas.terms(t_c, geometry=True)
     # distance of q from the great circle: |q . (p0 x v)| / w
-    d = np.abs(np.einsum("ij,ij->i", np.cross(p0, v), q)) / np.sqrt(w2)
-    near = d <= np.sin(lam * 1.15 + np.deg2rad(0.3))
-    r_c, p_c, t_c, q, a, b, w2 = r_c[near], p_c[near], t_c[near], q[near], a[near], b[near], w2[near]
-    sub = _take(params, r_c)
+    near = np.abs(triple) / np.sqrt(w2) <= np.sin(lam * 1.15 + np.deg2rad(0.3))
+    r_c, t_c, a, b, w2 = r_c[near], t_c[near], a[near], b[near], w2[near]
+    p_c, pas = p_c[near], pas.take(near)
     # move the expansion point to the closest approach (max of cos psi at tau* = b / (a w^2))
     for _ in range(2):
         t_c = t_c + np.arctan(b / np.maximum(a * np.sqrt(w2), 1e-12)) / np.sqrt(w2)
-        p0, v = ecef_unit_and_rate(sub, t_c)
-        w2 = np.einsum("ij,ij->i", v, v)
-        a = np.einsum("ij,ij->i", p0, q)
-        b = np.einsum("ij,ij->i", v, q)
+        a, b, w2, _ = pas.terms(t_c, geometry=True)
     c2 = cos_lambda**2
     qa = b * b - c2 * w2
     qb = 2 * a * b
@@ -114,12 +116,12 @@ def point_windows(
     tau1, tau2 = (-qb + sq) / (2 * qa_safe), (-qb - sq) / (2 * qa_safe)
     w = np.sqrt(w2)
     dt1, dt2 = np.arctan(w * tau1) / w, np.arctan(w * tau2) / w
-    t_open = t_c + np.minimum(dt1, dt2)
-    t_close = t_c + np.maximum(dt1, dt2)
+    # both edges refined together: Newton on p(t) . q - cos(lambda)
+    both = pas.twice()
+    edges = _newton(both, cos_lambda, np.concatenate([t_c + np.minimum(dt1, dt2), t_c + np.maximum(dt1, dt2)]))
+    t_open, t_close = edges[:t_c.size], edges[t_c.size:]
     # a grazing pass the model misses entirely still has no window worth imaging: drop it
-    t_open, t_close = _newton(sub, q, cos_lambda, t_open), _newton(sub, q, cos_lambda, t_close)
-    mid = 0.5 * (t_open + t_close)
-    inside = np.einsum("ij,ij->i", ecef_unit_and_rate(sub, mid)[0], q) > cos_lambda
+    inside = pas.terms(0.5 * (t_open + t_close))[0] > cos_lambda
     good = has & inside & (t_close > t_open) & np.isfinite(t_open) & np.isfinite(t_close)
     good &= (t_close > t_start_s) & (t_open < t_end_s)
     r_c, p_c, t_open, t_close = r_c[good], p_c[good], t_open[good], t_close[good]
@@ -135,12 +137,63 @@ def _take(p: OrbitParams, rows: np.ndarray) -> OrbitParams:
     return OrbitParams(**{k: np.asarray(v)[rows] for k, v in p.__dict__.items()})
 
 
-def _newton(sub: OrbitParams, q: np.ndarray, cos_lambda: float, t: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class _Passes:
+    """Candidate passes as flat arrays: each one's orbit constants and ground point (ECEF unit vector).
+
+    :meth:`terms` evaluates the sub-satellite track p(t) (ECEF, unit; same model as
+    :func:`sim.orbit.ecef_unit_and_rate`) against q in closed form, with u = u0 + u' t and
+    node longitude n = l0 + l' t: p . q = cos u A + sin u C where A = cos n qx + sin n qy,
+    B = cos n qy - sin n qx, C = cos i B + sin i qz. With dp/du . q = -sin u A + cos u C,
+    dp/dn . q = cos u B - sin u cos i A (dp/dn = z x p), |dp/du| = 1, dp/du . dp/dn = cos i
+    and |dp/dn|^2 = 1 - (sin u sin i)^2, so |dp/dt|^2 and q . (p x dp/dt) need no vectors.
+    """
+
+    u0: np.ndarray
+    ud: np.ndarray
+    l0: np.ndarray
+    ld: np.ndarray
+    ci: np.ndarray
+    si: np.ndarray
+    qx: np.ndarray
+    qy: np.ndarray
+    qz: np.ndarray
+
+    @classmethod
+    def of(cls, params: OrbitParams, rows: np.ndarray, q: np.ndarray) -> _Passes:
+        return cls(params.u0[rows], params.ud[rows], params.l0[rows], params.ld[rows], params.ci[rows],
+                   params.si[rows], q[:, 0], q[:, 1], q[:, 2])
+
+    def take(self, keep: np.ndarray) -> _Passes:
+        return _Passes(*(v[keep] for v in self.__dict__.values()))
+
+    def twice(self) -> _Passes:
+        return _Passes(*(np.concatenate([v, v]) for v in self.__dict__.values()))
+
+    def terms(self, t: np.ndarray, geometry: bool = False):
+        """p . q and dp/dt . q [1/s] at times t; with ``geometry`` also |dp/dt|^2 [1/s^2] and q . (p x dp/dt)."""
+        u = self.u0 + self.ud * t
+        n = self.l0 + self.ld * t
+        cu, su, cn, sn = np.cos(u), np.sin(u), np.cos(n), np.sin(n)
+        a_ = cn * self.qx + sn * self.qy
+        b_ = cn * self.qy - sn * self.qx
+        c_ = self.ci * b_ + self.si * self.qz
+        pq = cu * a_ + su * c_
+        dpq = self.ud * (cu * c_ - su * a_) + self.ld * (cu * b_ - su * self.ci * a_)
+        if not geometry:
+            return pq, dpq
+        pz = su * self.si
+        w2 = self.ud**2 + 2 * self.ud * self.ld * self.ci + self.ld**2 * (1.0 - pz * pz)
+        triple = self.ud * (self.ci * self.qz - self.si * b_) + self.ld * (self.qz - pz * pq)
+        return pq, dpq, w2, triple
+
+
+def _newton(pas: _Passes, cos_lambda: float, t: np.ndarray) -> np.ndarray:
     for _ in range(_NEWTON_STEPS):
-        r, dr = ecef_unit_and_rate(sub, t)
-        f = np.einsum("ij,ij->i", r, q) - cos_lambda
-        df = np.einsum("ij,ij->i", dr, q)
-        step = np.where(np.abs(df) > 1e-12, f / np.where(np.abs(df) > 1e-12, df, 1.0), 0.0)
+        pq, dpq = pas.terms(t)
+        f = pq - cos_lambda
+        ok = np.abs(dpq) > 1e-12
+        step = np.where(ok, f / np.where(ok, dpq, 1.0), 0.0)
         t = t - np.clip(step, -120.0, 120.0)
     return t
 
