@@ -27,7 +27,7 @@ import numpy as np
 from sim.ephemeris import sun_direction_eci
 from sim.orbit import OrbitParams, eci_unit
 
-_NEWTON_STEPS = 3
+_NEWTON_STEPS = 2  # from the model's ~0.2 ms edge error, 2 steps reach the ~1e-9 s float floor
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,11 @@ def point_windows(
     branches = np.stack([ua, np.pi - ua], axis=-1)  # (R, P, 2) argument of latitude at the crossing
     keep = np.stack([reachable, reachable & ~apex], axis=-1)
     # longitude of the crossing point east of the node, and the track's angle to the parallel
-    along = np.arctan2(ci[..., None] * np.sin(branches), np.cos(branches))
+    # (sin u, cos u) = (x, +-sqrt(1 - x^2)) on the two branches; only the prefilter uses this angle
+    sin_u = np.clip(x, -1, 1)
+    cos_u = np.sqrt(1.0 - sin_u * sin_u)
+    along_0 = np.arctan2(ci * sin_u, cos_u)
+    along = np.stack([along_0, np.where(sin_u >= 0, np.pi, -np.pi) - along_0], axis=-1)
     cos_heading = np.clip(np.abs(ci) / np.maximum(np.cos(lat), 1e-9), 0.0, 1.0)
     sin_gamma = np.sqrt(1.0 - cos_heading**2)[..., None]
     # revolutions covering [t_start - pad, t_end + pad]
