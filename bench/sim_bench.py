@@ -1,9 +1,10 @@
 """Simulator throughput: agent-decisions/s and simulated s per wall s for the 4-sat cluster.
 
 Each batch size runs in its own subprocess (clean peak-RSS reading). Measured: reset time per
-env (batched reset of all B envs), step throughput with a random masked policy, and the
-resets-included rate: steps / (step time + reset time per env x envs finishing per step).
-Baseline: the same model stepped as B separate single-env simulators in a Python loop.
+env (batched reset of all B envs), step throughput with a random masked policy from a fresh
+reset (no episode ends in that window), and the resets-included rate: a run of about two
+episodes (1500 decision steps) in which every env auto-resets when its episode ends, timed
+as a whole. Baseline: the same model stepped as B separate single-env simulators in a Python loop.
 """
 
 from __future__ import annotations
@@ -16,15 +17,20 @@ import time
 import numpy as np
 
 SCENARIO = "cluster"
+EPISODES_HORIZON = 1500  # decision steps of the resets-included run
 
 
-def _measure(num_envs: int, steps: int, python_loop: bool = False) -> dict:
+def _measure(num_envs: int, steps: int, python_loop: bool = False, horizon: int = 0) -> dict:
+    """One configuration. ``steps``: decision steps timed from a fresh reset (no episode ends
+    inside them: a cluster episode lasts >= 650 steps); ``horizon``: a second, longer run of that
+    many steps in which the envs auto-reset as they finish (the resets-included rate)."""
     import resource
 
     from interfaces.baselines import random_actions
     from sim import VectorConstellation
 
     rng = np.random.default_rng(0)
+    n = 4
     if python_loop:
         envs = [VectorConstellation(SCENARIO, num_envs=1, seed=i) for i in range(num_envs)]
         t0 = time.perf_counter()
@@ -41,44 +47,55 @@ def _measure(num_envs: int, steps: int, python_loop: bool = False) -> dict:
                 masks[i] = info["action_mask"]
                 sim_s += float(np.where(info["episode_done"], e._duration - before, e.t - before).sum())
         step_s = time.perf_counter() - t0
+        with_resets = None
     else:
         env = VectorConstellation(SCENARIO, num_envs=num_envs, seed=0)
         t0 = time.perf_counter()
         env.reset(seed=1)
         reset_s = (time.perf_counter() - t0) / num_envs
-        mask = env.action_masks()
-        sim_s = 0.0
-        done_count = 0
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            before = env.t.copy()
-            _, _, _, _, info = env.step(random_actions(mask, rng))
-            mask = info["action_mask"]
-            done = info["episode_done"]
-            done_count += int(done.sum())
-            sim_s += float(np.where(done, env._duration - before, env.t - before).sum())
-        step_s = time.perf_counter() - t0
-    n = 4
-    decisions = steps * num_envs * n
-    rate = decisions / step_s
-    # an episode of the cluster lasts ~800 decision steps (random policy)
-    episode_steps = 800.0
-    per_step = step_s / steps + reset_s * num_envs / episode_steps
+        step_s, sim_s, _, _ = _run(env, steps, rng)
+        with_resets = None
+        if horizon:
+            env.reset(seed=2)
+            wall, _, episodes, episode_steps = _run(env, horizon, rng)
+            with_resets = {"steps": horizon, "wall_s": wall, "episodes_finished": episodes,
+                           "mean_episode_steps": episode_steps,
+                           "agent_decisions_per_s": horizon * num_envs * n / wall}
     return {
         "num_envs": num_envs,
         "steps": steps,
         "python_loop": python_loop,
         "reset_ms_per_env": reset_s * 1e3,
-        "agent_decisions_per_s": rate,
-        "agent_decisions_per_s_resets_included": num_envs * n / per_step,
+        "agent_decisions_per_s": steps * num_envs * n / step_s,
+        "agent_decisions_per_s_resets_included": with_resets["agent_decisions_per_s"] if with_resets else None,
+        "with_resets": with_resets,
         "sim_seconds_per_wall_second": sim_s / step_s,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
 
 
-def _subprocess(num_envs: int, steps: int, python_loop: bool = False) -> dict:
+def _run(env, steps: int, rng) -> tuple[float, float, int, float]:
+    """Step ``env`` with a random masked policy: (wall s, simulated s, episodes finished, their mean length)."""
+    from interfaces.baselines import random_actions
+
+    mask = env.action_masks()
+    sim_s, lengths = 0.0, []
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        before = env.t.copy()
+        _, _, _, _, info = env.step(random_actions(mask, rng))
+        mask = info["action_mask"]
+        done = info["episode_done"]
+        if done.any():
+            lengths.extend(info["episode"]["steps"][done].tolist())
+        sim_s += float(np.where(done, env._duration - before, env.t - before).sum())
+    wall = time.perf_counter() - t0
+    return wall, sim_s, len(lengths), float(np.mean(lengths)) if lengths else float("nan")
+
+
+def _subprocess(num_envs: int, steps: int, python_loop: bool = False, horizon: int = 0) -> dict:
     code = (f"import json, bench.sim_bench as b; "
-            f"print(json.dumps(b._measure({num_envs}, {steps}, {python_loop})))")
+            f"print(json.dumps(b._measure({num_envs}, {steps}, {python_loop}, {horizon})))")
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
                          env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                               "PATH": "/usr/bin:/bin"})
@@ -89,8 +106,9 @@ def run(quick: bool = False) -> dict:
     sizes = [1, 64, 256] if quick else [1, 64, 256, 1024]
     rows = []
     for b in sizes:
-        steps = max(20, min(1000, 40000 // b)) if not quick else max(10, 4000 // b)
-        rows.append(_subprocess(b, steps))
+        steps = max(200, min(600, 80000 // b)) if not quick else max(10, 4000 // b)
+        # about two episodes (a random-policy cluster episode is ~730 decision steps)
+        rows.append(_subprocess(b, steps, horizon=0 if quick else EPISODES_HORIZON))
     loop_b = 16 if quick else 64
     loop = _subprocess(loop_b, 20 if quick else 60, python_loop=True)
     vec = next(r for r in rows if r["num_envs"] == 64) if not quick else _subprocess(loop_b, 40)

@@ -31,13 +31,21 @@ def render() -> str:
                 "one core.", "",
                 "| B (envs) | agent-decisions/s | with resets | reset per env | peak RSS |", "|---|---|---|---|---|"]
         for r in sim["results"]:
+            with_resets = r.get("agent_decisions_per_s_resets_included")
             out.append(f"| {r['num_envs']} | {r['agent_decisions_per_s']:,.0f} | "
-                       f"{r['agent_decisions_per_s_resets_included']:,.0f} | {r['reset_ms_per_env']:.1f} ms | "
+                       f"{'-' if with_resets is None else f'{with_resets:,.0f}'} | {r['reset_ms_per_env']:.1f} ms | "
                        f"{r['peak_rss_mb']:.0f} MB |")
-        best = max(r["agent_decisions_per_s"] for r in sim["results"])
+        big = max(sim["results"], key=lambda r: r["num_envs"])
+        target = sim["targets_set"]["agent_decisions_per_s_b1024"]
+
+        def verdict(x):
+            return "-" if x is None else f"{x:,.0f} ({'met' if x >= target else 'not met'})"
+
         out += ["", f"Vectorised vs the same model as a per-env Python loop (B = 64, same run): "
                 f"**{sim['vectorised_over_loop_ratio']:.0f}×**. BSK-RL here: 146-193 agent-decisions/s, 1.3 s reset. "
-                f"Target 500,000 agent-decisions/s at B = 1024: **not met** (best {best:,.0f}); "
+                f"Target {target:,} agent-decisions/s at B = {big['num_envs']}: stepping "
+                f"**{verdict(big['agent_decisions_per_s'])}**, with resets "
+                f"**{verdict(big.get('agent_decisions_per_s_resets_included'))}**; "
                 "reset ≤ 10 ms/env and ≤ 2 GB: see the table (reset time is sensitive to machine load).", ""]
     train = _load("train")
     if train:
