@@ -59,7 +59,7 @@ CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3
 _RESET_CHUNK_ROWS = 32  # satellite rows per vectorised window computation (keeps arrays in cache)
 _POINTER_STEP = 4  # windows tested per pointer-advance pass
 _LOOKAHEAD_WIDE = 64  # fallback look-ahead for rows with many self-imaged windows ahead
-_LOOKAHEAD = 8  # windows scanned past the pointer when listing the next K opportunities
+_LOOKAHEAD = 10  # windows scanned past the pointer when listing the next K opportunities
 _EPS_S = 1e-9
 
 
@@ -221,7 +221,8 @@ class VectorConstellation:
         self.slew_dur = np.zeros((b, n))
         self.slew_rate_peak = np.zeros((b, n))
         self._axis = np.zeros((3, b, n))
-        self._up_tgt = np.full((k, b, n), -1, dtype=np.int64)
+        self._up_tgt = np.full((k, b, n), -1, dtype=np.int64)  # updated in place (rows that changed)
+        self._list_dirty = np.ones((b, n), dtype=bool)
         self._up_open = np.full((k, b, n), np.inf)
         self._up_close = np.full((k, b, n), np.inf)
         self._wheel = np.zeros((3, b, n))
@@ -330,6 +331,7 @@ class VectorConstellation:
         self.imaged_self[envs] = False
         self.alive[envs] = True
         self.ptr[envs] = 0
+        self._list_dirty[envs] = True
         self.gs_ptr[envs] = 0
         self.ecl_ptr[envs] = 0
         self.task_active[envs] = False
@@ -543,6 +545,7 @@ class VectorConstellation:
         # only successes write: a scatter of False from another satellite of the env must not undo them
         self.imaged_any.reshape(-1)[tgt_flat[success]] = True
         self.imaged_self.reshape(-1)[(self._sat_t_base + np.maximum(self.task_tgt, 0))[success]] = True
+        self._list_dirty |= success
         self.task_active = self.task_active & ~finished
 
         # --- advance time, refresh attitude/wheels, failures
@@ -655,21 +658,29 @@ class VectorConstellation:
         row_base = self._bn * width
         t = self.t[:, None]
         step = np.arange(_POINTER_STEP)[:, None, None]
+        ptr_before = self.ptr
         while True:  # leading windows that closed (a prefix: sorted by close): usually 0-2 per decision
             pos = self.ptr + step
             passed = ((close_flat[row_base + np.minimum(pos, width - 1)] <= t) & (pos < width)).sum(0)
             self.ptr = self.ptr + passed
             if not (passed == _POINTER_STEP).any():
                 break
-        wflat, has = self._list_from(self.ptr, row_base, self._bn, self.w_count, _LOOKAHEAD)
-        short = ~has[-1] & (self.ptr + _LOOKAHEAD < self.w_count)
-        if short.any():  # many self-imaged windows ahead: look further for those rows only
-            rows = np.nonzero(short)
-            wflat[:, rows[0], rows[1]], has[:, rows[0], rows[1]] = self._list_from(
-                self.ptr[rows], row_base[rows], self._bn[rows], self.w_count[rows], _LOOKAHEAD_WIDE)
-        self._up_tgt = np.where(has, self.w_tgt.reshape(-1)[wflat], -1)
-        self._up_open = np.where(has, self.w_open.reshape(-1)[wflat], np.inf)
-        self._up_close = np.where(has, close_flat[wflat], np.inf)
+        # a list changes only where the pointer moved or the satellite imaged something (or a reset)
+        dirty = np.flatnonzero((self.ptr != ptr_before) | self._list_dirty)
+        self._list_dirty[:] = False
+        if dirty.size == 0:
+            return
+        ptr, base = self.ptr.reshape(-1)[dirty], row_base.reshape(-1)[dirty]
+        count = self.w_count.reshape(-1)[dirty]
+        wflat, has = self._list_from(ptr, base, dirty, count, _LOOKAHEAD)
+        short = np.flatnonzero(~has[-1] & (ptr + _LOOKAHEAD < count))
+        if short.size:  # many self-imaged windows ahead: look further for those rows only
+            wflat[:, short], has[:, short] = self._list_from(ptr[short], base[short], dirty[short], count[short],
+                                                             _LOOKAHEAD_WIDE)
+        k = self.k
+        self._up_tgt.reshape(k, -1)[:, dirty] = np.where(has, self.w_tgt.reshape(-1)[wflat], -1)
+        self._up_open.reshape(k, -1)[:, dirty] = np.where(has, self.w_open.reshape(-1)[wflat], np.inf)
+        self._up_close.reshape(k, -1)[:, dirty] = np.where(has, close_flat[wflat], np.inf)
 
     def _list_from(self, ptr, row_base, sat_row, count, look):
         """First K usable windows in [ptr, ptr + look) per row: (flat window index, found), each (K, *S)."""
