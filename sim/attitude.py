@@ -84,7 +84,7 @@ def interpolate_attitude(c_from: np.ndarray, c_to: np.ndarray, fraction: np.ndar
     the result is R(phi) C_from, formed row by row.
     """
     theta, a = rotation_angle_axis(c_from, c_to)
-    phi = np.clip(fraction, 0.0, 1.0) * theta
+    phi = np.minimum(np.maximum(fraction, 0.0), 1.0) * theta
     cos_p, sin_p = np.cos(phi), np.sin(phi)
     a_c = rmatvec(c_from, a)  # a^T C_from: a row vector
     cross_rows = np.stack([  # rows of [a x] C_from

@@ -28,6 +28,7 @@ operation runs over contiguous (B, N) arrays; the public attributes (``wheel_spe
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,7 +50,13 @@ from sim.attitude import (
 from sim.config import ScenarioConfig
 from sim.constants import R_EARTH_M
 from sim.ephemeris import earth_rotation_angle, gmst_rad, julian_date, sun_direction_eci
-from sim.orbit import CircularOrbits, central_angle_rad, ecef_to_eci_components, eci_state_components
+from sim.orbit import (
+    CircularOrbits,
+    CommonRateStates,
+    central_angle_rad,
+    ecef_to_eci_components,
+    eci_state_components,
+)
 from sim.scenarios import get_scenario
 from sim.stations import station_unit_vectors
 from sim.vec3 import dot, matvec, norm, to_first, to_last
@@ -163,6 +170,8 @@ class VectorConstellation:
         self.theta0 = gmst_rad(self.jd0)
         self.orbits = build_orbits(cfg, self.theta0)
         self._params = self.orbits.params()
+        self._states = CommonRateStates(self._params) if CommonRateStates.applies(self._params) else \
+            functools.partial(eci_state_components, self._params)
         self._lam_img = float(central_angle_rad(self.orbits.a_m[0], np.deg2rad(cfg.imaging_min_elevation_deg)))
         self._cos_img = float(np.cos(self._lam_img))
         self._duration = cfg.episode_duration_s
@@ -394,7 +403,7 @@ class VectorConstellation:
     # ------------------------------------------------------------------ geometry
     def _geometry_at(self, t: np.ndarray) -> _Geometry:
         """Satellite, Sun and Earth-rotation geometry of every satellite at env times t (B,)."""
-        r_hat, v_hat = eci_state_components(self._params, t[:, None])
+        r_hat, v_hat = self._states(t[:, None])
         sun = to_first(sun_direction_eci(self.jd0 + t / 86400.0))[:, :, None]  # (3, B, 1)
         return _Geometry(r_hat, v_hat, sun, earth_rotation_angle(self.theta0, t)[:, None])
 
@@ -510,7 +519,7 @@ class VectorConstellation:
         energy_out = load * dt
         battery = self.battery_j + energy_in - energy_out
         battery_fail = alive & (battery <= 0.0)
-        self.battery_j = np.where(alive, np.clip(battery, 0.0, sat.battery_capacity_j), self.battery_j)
+        self.battery_j = np.where(alive, np.minimum(np.maximum(battery, 0.0), sat.battery_capacity_j), self.battery_j)
 
         # --- storage: downlink drains inside a station window, captures add images
         downlinking = alive & (self.task_kind == DOWNLINK)
@@ -623,7 +632,7 @@ class VectorConstellation:
         sun_mode = self.mode == SUN
         bore = self._boresight(geo, np.where(sun_mode, NADIR, self.mode), self._mode_ecef)
         cos_panel = np.maximum(0.0, -dot(bore, geo.sun) / norm(bore))
-        slew_end = np.clip(self.slew_start + self.slew_dur, t0[:, None], t1[:, None])
+        slew_end = np.minimum(np.maximum(self.slew_start + self.slew_dur, t0[:, None]), t1[:, None])
         t_a = np.where(sun_mode, slew_end, t1[:, None])
         lit_before = _sunlit(t0[:, None], t_a, self.ecl_start, self.ecl_end)
         lit_after = _sunlit(t_a, t1[:, None], self.ecl_start, self.ecl_end)
@@ -813,14 +822,14 @@ def _overlap(t0: np.ndarray, t1: np.ndarray, w_open: np.ndarray, w_close: np.nda
     """Seconds of [t0, t1] (per env) inside the windows (N, W) of each satellite -> (B, N)."""
     lo = np.maximum(w_open.T[:, None, :], t0[None, :, None])  # (W, B, N)
     hi = np.minimum(w_close.T[:, None, :], t1[None, :, None])
-    return np.clip(hi - lo, 0.0, None).sum(0)
+    return np.maximum(hi - lo, 0.0).sum(0)
 
 
 def _sunlit(t_a: np.ndarray, t_b: np.ndarray, ecl_start: np.ndarray, ecl_end: np.ndarray) -> np.ndarray:
     """Seconds of [t_a, t_b] (B, N) outside every eclipse window (N, E)."""
     lo = np.maximum(ecl_start.T[:, None, :], t_a)  # (E, B, N)
     hi = np.minimum(ecl_end.T[:, None, :], t_b)
-    shadow = np.clip(hi - lo, 0.0, None).sum(0)
+    shadow = np.maximum(hi - lo, 0.0).sum(0)
     return np.maximum(t_b - t_a, 0.0) - shadow
 
 

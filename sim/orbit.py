@@ -119,11 +119,40 @@ def eci_state_components(p: OrbitParams, t: np.ndarray) -> tuple[np.ndarray, np.
     """
     u = p.u0 + p.ud * t
     node = p.raan0 + p.raan_d * t
-    cu, su = np.cos(u), np.sin(u)
-    cn, sn = np.cos(node), np.sin(node)
-    r_hat = np.stack([cu * cn - su * p.ci * sn, cu * sn + su * p.ci * cn, su * p.si])
-    v_hat = np.stack([-su * cn - cu * p.ci * sn, -su * sn + cu * p.ci * cn, cu * p.si])
+    return state_from_angles(np.cos(u), np.sin(u), np.cos(node), np.sin(node), p.ci, p.si)
+
+
+def state_from_angles(cu, su, cn, sn, ci, si) -> tuple[np.ndarray, np.ndarray]:
+    """Unit position and velocity (3, ...) from cos/sin of u and of the node angle, and of the inclination."""
+    r_hat = np.stack([cu * cn - su * ci * sn, cu * sn + su * ci * cn, su * si])
+    v_hat = np.stack([-su * cn - cu * ci * sn, -su * sn + cu * ci * cn, cu * si])
     return r_hat, v_hat
+
+
+class CommonRateStates:
+    """:func:`eci_state_components` for satellites sharing u' and Omega' (same altitude and inclination).
+
+    cos/sin of u0 + u' t come from the angle-addition formulas, so the trigonometry runs once per
+    env time instead of once per (env, satellite) (equal to the direct form within ~1e-16).
+    """
+
+    def __init__(self, p: OrbitParams) -> None:
+        self.p = p
+        self.ud, self.raan_d = float(p.ud[0]), float(p.raan_d[0])
+        self.cu0, self.su0 = np.cos(p.u0), np.sin(p.u0)
+        self.cn0, self.sn0 = np.cos(p.raan0), np.sin(p.raan0)
+
+    @staticmethod
+    def applies(p: OrbitParams) -> bool:
+        return bool(np.ptp(p.ud) == 0 and np.ptp(p.raan_d) == 0)
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States at times t (B, 1) for every satellite: (3, B, N) each."""
+        x, y = self.ud * t, self.raan_d * t
+        cx, sx, cy, sy = np.cos(x), np.sin(x), np.cos(y), np.sin(y)
+        cu, su = self.cu0 * cx - self.su0 * sx, self.su0 * cx + self.cu0 * sx
+        cn, sn = self.cn0 * cy - self.sn0 * sy, self.sn0 * cy + self.cn0 * sy
+        return state_from_angles(cu, su, cn, sn, self.p.ci, self.p.si)
 
 
 def ecef_unit_and_rate(p: OrbitParams, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -100,3 +100,15 @@ def test_windows_match_brute_force_scan():
     mid = 0.5 * (w.open_s + w.close_s)
     rr, _ = ecef_unit_and_rate(type(p)(**{k: np.asarray(v)[w.row] for k, v in p.__dict__.items()}), mid)
     assert (np.einsum("ij,ij->i", rr, pts[0][w.point]) >= cos_l).all()
+
+
+def test_common_rate_states_match_the_direct_form():
+    from sim.orbit import CommonRateStates, eci_state_components
+
+    orbits = CircularOrbits(np.full(4, 6.878e6), np.full(4, np.deg2rad(97.4)), np.full(4, 0.3),
+                            np.deg2rad([0.0, -0.1, 90.0, 200.0]), 0.7)
+    p = orbits.params()
+    assert CommonRateStates.applies(p)
+    t = np.linspace(0.0, 2e4, 37)[:, None]
+    for fast, direct in zip(CommonRateStates(p)(t), eci_state_components(p, t), strict=True):
+        np.testing.assert_allclose(fast, direct, atol=1e-12)
