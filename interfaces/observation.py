@@ -217,11 +217,14 @@ def encode(tel: SatelliteTelemetry, spec: ObservationSpec = DEFAULT_SPEC) -> np.
         columns[f"target_{i}_priority"] = prio[..., i]
         columns[f"target_{i}_open"] = t_open[..., i]
         columns[f"target_{i}_close"] = t_close[..., i]
-    out = np.empty(now.shape + (spec.obs_dim,), dtype=np.float32)
+    # feature-major buffer: contiguous row writes and clips, one transpose at the end
+    buf = np.empty((spec.obs_dim,) + now.shape, dtype=np.float32)
     for j, f in enumerate(spec.fields):
-        out[..., j] = columns[f]  # float64 -> float32 rounding, as astype
+        buf[j] = columns[f]  # float64 -> float32 rounding, as astype
     low, high = _bounds(spec)
-    return np.clip(out, low, high, out=out)
+    per_field = (spec.obs_dim,) + (1,) * now.ndim
+    np.minimum(np.maximum(buf, low.reshape(per_field), out=buf), high.reshape(per_field), out=buf)
+    return np.ascontiguousarray(np.moveaxis(buf, 0, -1))
 
 
 def action_mask(tel: SatelliteTelemetry) -> np.ndarray:
