@@ -422,9 +422,9 @@ class VectorConstellation:
         tgt_dir = ecef_to_eci_components(tgt_ecef, geo.theta) * R_EARTH_M - r
         return np.where(mode == NADIR, -r, np.where(mode == TARGET, tgt_dir, -geo.sun))
 
-    def _frames(self, mode: np.ndarray, tgt_ecef: np.ndarray, geo: _Geometry | None = None) -> np.ndarray:
-        """Pointing DCMs (3, 3, B, N) for the given modes (at the cached current geometry by default)."""
-        geo = self._geo if geo is None else geo
+    def _frames(self, mode: np.ndarray, tgt_ecef: np.ndarray) -> np.ndarray:
+        """Pointing DCMs (3, 3, B, N) for the given modes at the current env times (cached geometry)."""
+        geo = self._geo
         return pointing_frame(self._boresight(geo, mode, tgt_ecef), geo.v_hat)
 
     def _attitude(self) -> tuple[np.ndarray, np.ndarray]:
