@@ -351,9 +351,12 @@ class VectorConstellation:
         self.slew_dur[envs] = 0.0
         self.slew_start[envs] = 0.0
         self.slew_rate_peak[envs] = 0.0
-        self._geometry()
+        geo = self._geometry_at(self.t[envs])
+        for name in ("r_hat", "v_hat", "sun"):
+            getattr(self._geo, name)[:, envs] = getattr(geo, name)
+        self._geo.theta[envs] = geo.theta
         self._mode_ecef[:, envs] = self.tgt_ecef[envs, 0].T[:, :, None]  # mode_tgt = 0
-        c0 = self._frames(self.mode, self._mode_ecef)[:, :, envs]
+        c0 = self._frames(self.mode[envs], self._mode_ecef[:, envs], geo)
         self._c0[:, :, envs] = c0
         self._att[:, :, envs] = c0
         # initial wheel speeds are body-frame; store the inertial total momentum they imply (H = C^T h_body)
@@ -364,7 +367,8 @@ class VectorConstellation:
         self._wheel[:, envs] = wheel_speeds(c0, self._h[:, envs], 0.0, self._inertia, sat.wheel_inertia)
         for key in _STAT_KEYS:
             self._stats[key][envs] = 0.0
-        self._update_lists()
+        # every window of a fresh episode closes after t = 0: the pointers at 0 are current already
+        self._update_upcoming(advance=False)
 
     def _target_windows(self, pts: np.ndarray):
         """Packed target windows of M envs' target sets (M, T, 3), computed in cache-sized chunks."""
@@ -422,9 +426,9 @@ class VectorConstellation:
         tgt_dir = ecef_to_eci_components(tgt_ecef, geo.theta) * R_EARTH_M - r
         return np.where(mode == NADIR, -r, np.where(mode == TARGET, tgt_dir, -geo.sun))
 
-    def _frames(self, mode: np.ndarray, tgt_ecef: np.ndarray) -> np.ndarray:
-        """Pointing DCMs (3, 3, B, N) for the given modes at the current env times (cached geometry)."""
-        geo = self._geo
+    def _frames(self, mode: np.ndarray, tgt_ecef: np.ndarray, geo: _Geometry | None = None) -> np.ndarray:
+        """Pointing DCMs (3, 3, B, N) for the given modes (default: at the cached current geometry)."""
+        geo = self._geo if geo is None else geo
         return pointing_frame(self._boresight(geo, mode, tgt_ecef), geo.v_hat)
 
     def _attitude(self) -> tuple[np.ndarray, np.ndarray]:
@@ -601,8 +605,9 @@ class VectorConstellation:
         if self.autoreset and done.any():
             info["final_obs"] = obs.copy()
             info["final_state"] = global_state(obs)
-            self._reset_envs(np.nonzero(done)[0])
-            obs, mask = self._observe_and_mask()
+            reset = np.nonzero(done)[0]
+            self._reset_envs(reset)
+            obs[reset], mask[reset] = self._observe_and_mask(reset)
         info.update(self.info(mask))
         return obs, reward, terminated, truncated, info
 
@@ -655,7 +660,7 @@ class VectorConstellation:
         self.ecl_ptr = self._ecl.advance(self.ecl_ptr, t)
         self._update_upcoming()
 
-    def _update_upcoming(self) -> None:
+    def _update_upcoming(self, advance: bool = True) -> None:
         """Advance each satellite's window pointer and list its next K not-yet-self-imaged targets.
 
         Windows are sorted by close time, so the pointer only moves forward; the list comes
@@ -665,15 +670,16 @@ class VectorConstellation:
         b, n, width = self.w_close.shape
         close_flat = self.w_close.reshape(-1)
         row_base = self._bn * width
-        t = self.t[:, None]
-        step = np.arange(_POINTER_STEP)[:, None, None]
         ptr_before = self.ptr
-        while True:  # leading windows that closed (a prefix: sorted by close): usually 0-2 per decision
-            pos = self.ptr + step
-            passed = ((close_flat[row_base + np.minimum(pos, width - 1)] <= t) & (pos < width)).sum(0)
-            self.ptr = self.ptr + passed
-            if not (passed == _POINTER_STEP).any():
-                break
+        if advance:
+            t = self.t[:, None]
+            step = np.arange(_POINTER_STEP)[:, None, None]
+            while True:  # leading windows that closed (a prefix: sorted by close): usually 0-2 per decision
+                pos = self.ptr + step
+                passed = ((close_flat[row_base + np.minimum(pos, width - 1)] <= t) & (pos < width)).sum(0)
+                self.ptr = self.ptr + passed
+                if not (passed == _POINTER_STEP).any():
+                    break
         # a list changes only where the pointer moved or the satellite imaged something (or a reset)
         dirty = np.flatnonzero((self.ptr != ptr_before) | self._list_dirty)
         self._list_dirty[:] = False
@@ -708,31 +714,32 @@ class VectorConstellation:
         wflat = np.take_along_axis(flat, np.minimum(idx, look - 1), 0)
         return wflat, has
 
-    def telemetry(self) -> SatelliteTelemetry:
-        """Raw telemetry of every satellite, batch shape (B, N): the flight runtime's view."""
-        b, n = self.num_envs, self.n
-        t = np.broadcast_to(self.t[:, None], (b, n))
-        gs_o, gs_c = self._gs.current(self.gs_ptr)
-        ec_o, ec_c = self._ecl.current(self.ecl_ptr)
+    def telemetry(self, envs: np.ndarray | None = None) -> SatelliteTelemetry:
+        """Raw telemetry of every satellite, batch shape (B, N) (or (len(envs), N)): the flight runtime's view."""
+        sel = slice(None) if envs is None else envs
+        t_env = self.t[sel]
+        b, n = t_env.shape[0], self.n
+        gs_o, gs_c = self._gs.current(self.gs_ptr[sel])
+        ec_o, ec_c = self._ecl.current(self.ecl_ptr[sel])
         sat = self.sat
-        prio = np.where(self._up_tgt >= 0,
-                        self.tgt_priority.reshape(-1)[self._env_t_base + np.maximum(self._up_tgt, 0)], 0.0)
+        up_tgt = self._up_tgt[:, sel]
+        prio = np.where(up_tgt >= 0, self.tgt_priority.reshape(-1)[self._env_t_base[sel] + np.maximum(up_tgt, 0)], 0.0)
         return SatelliteTelemetry(
-            battery_charge_j=self.battery_j.copy(),
+            battery_charge_j=self.battery_j[sel].copy(),
             battery_capacity_j=np.broadcast_to(sat.battery_capacity_j, (b, n)),
-            storage_bits=self.storage_bits.copy(),
+            storage_bits=self.storage_bits[sel].copy(),
             storage_capacity_bits=np.broadcast_to(sat.storage_capacity_bits, (b, n)),
-            wheel_speed_rad_s=self.wheel_speed.copy(),
+            wheel_speed_rad_s=to_last(self._wheel[:, sel]).copy(),
             wheel_speed_limit_rad_s=np.broadcast_to(sat.wheel_limit_rad_s, (b, n)),
-            target_id=self.up_tgt.copy(),
+            target_id=to_last(up_tgt).copy(),
             target_priority=to_last(prio),
-            target_open_s=self.up_open.copy(),
-            target_close_s=self.up_close.copy(),
+            target_open_s=to_last(self._up_open[:, sel]).copy(),
+            target_close_s=to_last(self._up_close[:, sel]).copy(),
             station_open_s=gs_o,
             station_close_s=gs_c,
             eclipse_start_s=ec_o,
             eclipse_end_s=ec_c,
-            mission_time_s=t,
+            mission_time_s=np.broadcast_to(t_env[:, None], (b, n)),
             mission_duration_s=np.full((b, n), self._duration),
         )
 
@@ -744,13 +751,13 @@ class VectorConstellation:
         """Valid actions (B, N, K+3); a failed satellite may only charge."""
         return self._mask(self.telemetry())
 
-    def _observe_and_mask(self) -> tuple[np.ndarray, np.ndarray]:
-        tel = self.telemetry()
-        return encode(tel, self.spec), self._mask(tel)
+    def _observe_and_mask(self, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        tel = self.telemetry(envs)
+        return encode(tel, self.spec), self._mask(tel, envs)
 
-    def _mask(self, tel: SatelliteTelemetry) -> np.ndarray:
+    def _mask(self, tel: SatelliteTelemetry, envs: np.ndarray | None = None) -> np.ndarray:
         mask = action_mask(tel)
-        dead = ~self.alive
+        dead = ~self.alive[slice(None) if envs is None else envs]
         if dead.any():
             mask[dead] = False
             mask[dead, self.k + 2] = True
