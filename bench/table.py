@@ -29,11 +29,13 @@ def render() -> str:
     if sim:
         out += [f"**Simulator** (`sim.json`, {_date(sim)}): 4-satellite cluster, 2000 targets, random masked policy, "
                 "one core.", "",
-                "| B (envs) | agent-decisions/s | with resets | reset per env | peak RSS |", "|---|---|---|---|---|"]
+                "| B (envs) | agent-decisions/s | with resets | simulated s per wall s | reset per env | peak RSS |",
+                "|---|---|---|---|---|---|"]
         for r in sim["results"]:
             with_resets = r.get("agent_decisions_per_s_resets_included")
             out.append(f"| {r['num_envs']} | {r['agent_decisions_per_s']:,.0f} | "
-                       f"{'-' if with_resets is None else f'{with_resets:,.0f}'} | {r['reset_ms_per_env']:.1f} ms | "
+                       f"{'-' if with_resets is None else f'{with_resets:,.0f}'} | "
+                       f"{r['sim_seconds_per_wall_second']:,.0f} | {r['reset_ms_per_env']:.1f} ms | "
                        f"{r['peak_rss_mb']:.0f} MB |")
         big = max(sim["results"], key=lambda r: r["num_envs"])
         target = sim["targets_set"]["agent_decisions_per_s_b1024"]
