@@ -66,7 +66,7 @@ CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3
 _RESET_CHUNK_ROWS = 32  # satellite rows per vectorised window computation (keeps arrays in cache)
 _POINTER_STEP = 4  # windows tested per pointer-advance pass
 _LOOKAHEAD_WIDE = 64  # fallback look-ahead for rows with many self-imaged windows ahead
-_LOOKAHEAD = 10  # windows scanned past the pointer when listing the next K opportunities
+_LOOKAHEAD = 8  # windows scanned past the pointer when listing the next K opportunities
 _EPS_S = 1e-9
 
 
