@@ -57,13 +57,18 @@ def render() -> str:
             out.append(f"| {algo} | {r['scenario']} | {r['env_steps_per_s']:,.0f} | {r['agent_steps_per_s']:,.0f} |")
         q = train["quality"]
         res = q["results"]
-        out += ["", f"Quality: MAPPO trained {q['train_env_steps']:,} env steps ({q['train_wall_s']:.0f} s) on the "
+        variant = q.get("variant", "default config")
+        shared = res.get("mappo_shared")
+        shared_text = (f" The shared-actor default (same budget, same run): {shared['mean']['return']:.1f} = "
+                       f"{q['mappo_shared_over_greedy']:.2f} × greedy." if shared else "")
+        out += ["", f"Quality: MAPPO ({variant}) trained {q['train_env_steps']:,} env steps "
+                f"({q['train_wall_s']:.0f} s) on the "
                 f"cluster, {q['eval_episodes']} held-out episodes: return {res['mappo']['mean']['return']:.1f} "
                 "vs greedy "
                 f"{res['greedy']['mean']['return']:.1f} and random {res['random']['mean']['return']:.1f} = "
                 f"**{q['mappo_over_greedy']:.2f} × greedy** ({q['mappo_over_random']:.2f} × random), "
                 f"failures {res['mappo']['mean']['failures']:.0f}. Target ≥ 1.10 × greedy with zero failures: "
-                f"{'met' if q['target_met'] else 'not met'}.", ""]
+                f"{'met' if q['target_met'] else 'not met'}.{shared_text}", ""]
     bundle = _load("bundle")
     if bundle:
         fp = bundle["flight_process"]

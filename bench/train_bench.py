@@ -4,10 +4,14 @@
   default hyperparameters (32 envs x 64 steps per update), on the paper's 4-satellite
   cluster (PPO: the single-satellite scenario). One warm-up update is excluded. One env
   step = one decision of every satellite (agent steps = 4 x env steps on the cluster).
-- ``quality``: MAPPO (default config) trained on ``cluster`` for a fixed env-step budget
-  (full: 1.5M steps, about 5-6 min on one idle core of this machine; capped at 9.5 min), then
-  evaluated with the argmax policy against greedy and random on held-out seeds (training
-  uses seed 1; evaluation seeds 10_000+). Target: MAPPO >= 1.10 x greedy, zero failures.
+- ``quality``: MAPPO trained on ``cluster`` for a fixed env-step budget (full: 1.5M steps,
+  about 4-5 min on one idle core; capped at 9.5 min), then evaluated with the argmax policy
+  against greedy and random on held-out seeds (training uses seed 1; evaluation seeds
+  10_000+). Two variants train side by side, one per core: one actor per satellite
+  (``share_actor = false``; the one the target is judged on) and the default shared actor
+  with an agent-id input. The four cluster satellites sit 12 m apart and see nearly the same
+  observation, so a shared actor tends to keep them in lockstep on the same target; separate
+  actors break the symmetry. Target: MAPPO >= 1.10 x greedy, zero failures.
 
 ``run(quick)`` returns the dict that ``bench/run.py`` writes to bench/results/train.json.
 """
@@ -52,41 +56,73 @@ def _throughput(algo: str, updates: int) -> dict:
     }
 
 
-def _quality(quick: bool) -> dict:
-    from ground.evaluate import evaluate
+def _train(run_dir: str, budget: int, share_actor: bool) -> dict:
+    """Train one MAPPO variant into ``run_dir``: its env steps and wall seconds."""
+    import torch
+
     from ground.train import Trainer, make_run_config
+
+    torch.set_num_threads(1)
+    overrides = {"total_env_steps": budget, "share_actor": share_actor}
+    trainer = Trainer(make_run_config("mappo", SCENARIO, seed=1, overrides=overrides), Path(run_dir),
+                      tensorboard=False)
+    Path(run_dir).mkdir(parents=True)
+    t0 = time.perf_counter()
+    trainer.fit(time_limit_s=QUALITY_CAP_S)
+    train_s = time.perf_counter() - t0
+    if not trainer.done:
+        trainer.save()
+    return {"env_steps": trainer.env_steps, "wall_s": round(train_s, 1)}
+
+
+def _quality(quick: bool) -> dict:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from ground.evaluate import evaluate
 
     budget = QUALITY_STEPS["quick" if quick else "full"]
     episodes = 8 if quick else 32
     with tempfile.TemporaryDirectory(prefix="eomarl-bench-") as tmp:
-        run_dir = Path(tmp) / "mappo"
-        run = make_run_config("mappo", SCENARIO, seed=1, overrides={"total_env_steps": budget})
-        trainer = Trainer(run, run_dir, tensorboard=False)
-        run_dir.mkdir(parents=True)
-        t0 = time.perf_counter()
-        trainer.fit(time_limit_s=QUALITY_CAP_S)
-        train_s = time.perf_counter() - t0
-        if not trainer.done:
-            trainer.save()
+        separate, shared = str(Path(tmp) / "mappo"), str(Path(tmp) / "mappo-shared")
+        code = (f"import json, bench.train_bench as b; "
+                f"print(json.dumps(b._train({shared!r}, {budget}, True)))")
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        other = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=env)
+        trained = {"mappo": _train(separate, budget, False)}
+        out, _ = other.communicate()
+        if other.returncode != 0:
+            raise RuntimeError(f"shared-actor MAPPO training failed (exit {other.returncode})")
+        trained["mappo_shared"] = json.loads(out.strip().splitlines()[-1])
+
+        def run_eval(policy, which="last"):
+            return evaluate(policy, SCENARIO, episodes=episodes, seed=EVAL_SEED, num_envs=16, which=which)
+
         evals = {
-            "mappo": evaluate(run_dir, SCENARIO, episodes=episodes, seed=EVAL_SEED, num_envs=16, which="last"),
-            "mappo_best": evaluate(run_dir, SCENARIO, episodes=episodes, seed=EVAL_SEED, num_envs=16, which="best"),
-            "greedy": evaluate("greedy", SCENARIO, episodes=episodes, seed=EVAL_SEED, num_envs=16),
-            "random": evaluate("random", SCENARIO, episodes=episodes, seed=EVAL_SEED, num_envs=16),
+            "mappo": run_eval(Path(separate)),
+            "mappo_best": run_eval(Path(separate), "best"),
+            "mappo_shared": run_eval(Path(shared)),
+            "greedy": run_eval("greedy"),
+            "random": run_eval("random"),
         }
     summary = {name: {"mean": r["mean"], "std": r["std"]} for name, r in evals.items()}
     mappo, greedy = evals["mappo"]["mean"], evals["greedy"]["mean"]
     ratio = mappo["return"] / greedy["return"]
     return {
         "scenario": SCENARIO,
-        "train_env_steps": trainer.env_steps,
+        "variant": "one actor per satellite (share_actor = false)",
+        "train_env_steps": trained["mappo"]["env_steps"],
         "train_budget": budget,
-        "train_wall_s": round(train_s, 1),
+        "train_wall_s": trained["mappo"]["wall_s"],
+        "shared_train_wall_s": trained["mappo_shared"]["wall_s"],
         "eval_episodes": episodes,
         "eval_seed": EVAL_SEED,
         "results": summary,
         "mappo_over_greedy": ratio,
         "mappo_best_over_greedy": evals["mappo_best"]["mean"]["return"] / greedy["return"],
+        "mappo_shared_over_greedy": evals["mappo_shared"]["mean"]["return"] / greedy["return"],
         "mappo_over_random": mappo["return"] / evals["random"]["mean"]["return"],
         "target": f">= {TARGET_RATIO} x greedy with zero failures",
         "target_met": bool(ratio >= TARGET_RATIO and mappo["failures"] == 0),
