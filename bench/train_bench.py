@@ -112,7 +112,7 @@ def _quality(quick: bool) -> dict:
     ratio = mappo["return"] / greedy["return"]
     return {
         "scenario": SCENARIO,
-        "variant": "one actor per satellite (share_actor = false)",
+        "variant": "one actor per satellite, share_actor = false",
         "train_env_steps": trained["mappo"]["env_steps"],
         "train_budget": budget,
         "train_wall_s": trained["mappo"]["wall_s"],
