@@ -81,7 +81,8 @@ def point_windows(
     revs = np.arange(int(k_lo.min()), int(k_hi.max()) + 1)
     # cheap, conservative prefilter: distance along the parallel x sin(gamma) ~ distance to the track,
     # i.e. |dlon| <= limit. Over revolutions the crossing longitude moves by a fixed step, so the grid
-    # (row, point, branch, revolution) costs a multiply-add and a wrap; the exact test runs on survivors.
+    # (row, point, branch, revolution) costs a multiply-add and a wrap (float32, with a slack far
+    # below the margin); the great-circle test below settles the survivors.
     arc_limit = 1.3 * lam + 0.01
     slope = np.cos(lat)[..., None] * np.maximum(0.8 * sin_gamma - 0.05, 0.0)  # (R, P, 1)
     with np.errstate(divide="ignore"):

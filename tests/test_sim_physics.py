@@ -112,3 +112,23 @@ def test_common_rate_states_match_the_direct_form():
     t = np.linspace(0.0, 2e4, 37)[:, None]
     for fast, direct in zip(CommonRateStates(p)(t), eci_state_components(p, t), strict=True):
         np.testing.assert_allclose(fast, direct, atol=1e-12)
+
+
+def test_closed_form_track_terms_match_the_vector_model():
+    from sim.access import _Passes
+
+    orbits = CircularOrbits(np.array([6.878e6, 7.2e6]), np.deg2rad([97.4, 53.0]), np.array([0.3, 2.0]),
+                            np.array([0.1, 4.0]), 0.7)
+    p = orbits.params()
+    rng = np.random.default_rng(3)
+    rows = rng.integers(0, 2, 50)
+    q = rng.normal(size=(50, 3))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    t = rng.uniform(0.0, 12000.0, 50)
+    pq, dpq, w2, triple = _Passes.of(p, rows, q).terms(t, geometry=True)
+    sub = type(p)(**{k: np.asarray(v)[rows] for k, v in p.__dict__.items()})
+    r, dr = ecef_unit_and_rate(sub, t)
+    np.testing.assert_allclose(pq, np.sum(r * q, axis=1), atol=1e-12)
+    np.testing.assert_allclose(dpq, np.sum(dr * q, axis=1), atol=1e-15)
+    np.testing.assert_allclose(w2, np.sum(dr * dr, axis=1), rtol=1e-10)
+    np.testing.assert_allclose(triple, np.sum(np.cross(r, dr) * q, axis=1), atol=1e-15)
