@@ -66,16 +66,6 @@ def rotation_angle_axis(c_from: np.ndarray, c_to: np.ndarray) -> tuple[np.ndarra
     return np.arctan2(length, trace - 1.0), v / np.maximum(length, 1e-300)
 
 
-def rotation_angle(c_from: np.ndarray, c_to: np.ndarray) -> np.ndarray:
-    """Principal rotation angle [rad] between two DCMs (3, 3, *S)."""
-    return rotation_angle_axis(c_from, c_to)[0]
-
-
-def rotation_axis(c_from: np.ndarray, c_to: np.ndarray) -> np.ndarray:
-    """Unit eigen-axis (body components, the same in both frames) of the rotation c_from -> c_to."""
-    return rotation_angle_axis(c_from, c_to)[1]
-
-
 def interpolate_attitude(c_from: np.ndarray, c_to: np.ndarray, fraction: np.ndarray) -> np.ndarray:
     """Attitude a ``fraction`` of the way along the eigen-axis rotation from c_from to c_to.
 
