@@ -28,6 +28,7 @@ def train_command(
     preset: str = typer.Option(None, "--preset", help="hyperparameter preset (e.g. 'paper')"),
     set_: list[str] = typer.Option([], "--set", help="override one hyperparameter: key=value (repeatable)"),
     no_share: bool = typer.Option(False, "--no-share", help="mappo: one actor per satellite"),
+    device: str = typer.Option(None, "--device", help="cpu (default) | cuda | auto: where networks and updates run"),
     out: Path = typer.Option(None, "--out", help="run directory (default runs/<algo>-<scenario>-s<seed>)"),
     resume: Path = typer.Option(None, "--resume", help="continue this run directory from checkpoints/last.pt"),
     force: bool = typer.Option(False, "--force", help="overwrite an existing run in --out"),
@@ -42,14 +43,16 @@ def train_command(
     progress, tb = not no_progress, not no_tensorboard
     if resume is not None:
         if algo or scenario or config or preset or set_ or num_envs or no_share or out:
-            raise ConfigError("--resume continues a run with its saved config; only --steps may change")
-        result = training.resume(resume, steps=steps, progress=progress, tensorboard=tb)
+            raise ConfigError("--resume continues a run with its saved config; only --steps and --device may change")
+        result = training.resume(resume, steps=steps, device=device, progress=progress, tensorboard=tb)
     else:
         if algo is None or scenario is None:
             raise ConfigError("train needs --algo and --scenario (or --resume RUN)")
         overrides = dict(parse_override(s) for s in set_)
         if no_share:
             overrides["share_actor"] = False
+        if device is not None:
+            overrides["device"] = device
         result = training.train(
             algo,
             scenario,

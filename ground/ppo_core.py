@@ -34,6 +34,8 @@ def sample(logits: torch.Tensor, generator: torch.Generator | None = None) -> to
     """Draw one action per row of masked logits (..., A); masked actions have probability 0."""
     probs = torch.softmax(logits, dim=-1)
     flat = probs.reshape(-1, probs.shape[-1])
+    if generator is not None and generator.device != flat.device:  # a CPU stream for a GPU policy
+        return torch.multinomial(flat.cpu(), 1, generator=generator).reshape(probs.shape[:-1]).to(flat.device)
     return torch.multinomial(flat, 1, generator=generator).reshape(probs.shape[:-1])
 
 
@@ -163,8 +165,14 @@ class RolloutBuffer:
     returns: torch.Tensor | None = None  # (T, B, V) denormalised value targets
 
     @classmethod
-    def allocate(cls, t: int, b: int, n: int, obs_dim: int, n_actions: int, v: int) -> RolloutBuffer:
+    def allocate(cls, t: int, b: int, n: int, obs_dim: int, n_actions: int, v: int,
+                 device: torch.device | str = "cpu") -> RolloutBuffer:
         f32 = torch.float32
+        with torch.device(device):
+            return cls._zeros(t, b, n, obs_dim, n_actions, v, f32)
+
+    @classmethod
+    def _zeros(cls, t: int, b: int, n: int, obs_dim: int, n_actions: int, v: int, f32: torch.dtype) -> RolloutBuffer:
         return cls(
             obs=torch.zeros(t, b, n, obs_dim, dtype=f32),
             state=torch.zeros(t, b, n * obs_dim, dtype=f32),
@@ -214,7 +222,7 @@ class RolloutBuffer:
 
 def minibatches(num_samples: int, num_minibatches: int, generator: torch.Generator) -> list[torch.Tensor]:
     """A random partition of range(num_samples) into ``num_minibatches`` index tensors."""
-    perm = torch.randperm(num_samples, generator=generator)
+    perm = torch.randperm(num_samples, generator=generator, device=generator.device)
     return list(perm.chunk(max(1, min(num_minibatches, num_samples))))
 
 

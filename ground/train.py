@@ -27,6 +27,7 @@ from ground import checkpoint as ckpt
 from ground import ppo_core as core
 from ground.algos import EnvDims, OnPolicyAlgorithm, build
 from ground.config import TrainConfig, resolve, validate
+from ground.device import resolve_device
 from ground.logger import RunLogger
 from sim import ScenarioConfig, VectorConstellation, get_scenario, validate_config
 from sim.config import GB_TO_BITS, ConfigError
@@ -133,7 +134,8 @@ class Trainer:
         scenario = run.scenario_model()
         self.env = VectorConstellation(scenario, num_envs=self.cfg.num_envs, seed=run.seed)
         self.dims = EnvDims(n=self.env.n, obs_dim=self.env.obs_dim, n_actions=self.env.n_actions)
-        self.algo = build(run.algo, self.dims, self.cfg)
+        self.device = resolve_device(self.cfg.device)
+        self.algo = build(run.algo, self.dims, self.cfg).to(self.device)
         self.generator = torch.Generator().manual_seed(run.seed)
         obs, info = self.env.reset(seed=run.seed)
         self.obs, self.mask = obs, info["action_mask"]
@@ -151,6 +153,7 @@ class Trainer:
             self.dims.obs_dim,
             self.dims.n_actions,
             self.algo.value_heads,
+            device=self.device,
         )
         self.logger: RunLogger | None = None
 
@@ -162,19 +165,19 @@ class Trainer:
         finished: list[Episode] = []
         final_values = torch.zeros_like(buf.values)
         for t in range(buf.steps):
-            obs = torch.from_numpy(self.obs)
-            mask = torch.from_numpy(self.mask)
+            obs = self._tensor(self.obs)
+            mask = self._tensor(self.mask)
             state = obs.reshape(b, -1)  # interfaces.observation.global_state
             actions, logp, values = algo.act(obs, state, mask, self.generator)
-            next_obs, reward, terminated, truncated, info = self.env.step(actions.numpy())
+            next_obs, reward, terminated, truncated, info = self.env.step(actions.cpu().numpy())
             buf.obs[t], buf.state[t], buf.mask[t] = obs, state, mask
             buf.actions[t], buf.log_probs[t], buf.values[t] = actions, logp, values
-            buf.rewards[t] = torch.from_numpy(reward)
-            buf.terminated[t] = torch.from_numpy(terminated)
-            buf.truncated[t] = torch.from_numpy(truncated)
+            buf.rewards[t] = self._tensor(reward)
+            buf.terminated[t] = self._tensor(terminated)
+            buf.truncated[t] = self._tensor(truncated)
             if truncated.any():  # time limit: bootstrap from the pre-reset observation
-                final = torch.from_numpy(info["final_obs"][truncated])
-                final_values[t, torch.from_numpy(truncated)] = algo.values(final, final.reshape(final.shape[0], -1))
+                final = self._tensor(info["final_obs"][truncated])
+                final_values[t, self._tensor(truncated)] = algo.values(final, final.reshape(final.shape[0], -1))
             for e in np.nonzero(info["episode_done"])[0]:
                 ep = info["episode"]
                 finished.append(
@@ -188,11 +191,15 @@ class Trainer:
                     )
                 )
             self.obs, self.mask = next_obs, info["action_mask"]
-        last = torch.from_numpy(self.obs)
+        last = self._tensor(self.obs)
         buf.next_values[:-1] = buf.values[1:]
         buf.next_values[-1] = algo.values(last, last.reshape(b, -1))
         buf.next_values[buf.truncated] = final_values[buf.truncated]
         return buf, finished
+
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        """A simulator array as a tensor on the training device (no copy on the CPU)."""
+        return torch.from_numpy(array).to(self.device)
 
     # ------------------------------------------------------------------ one update
     @property
@@ -311,6 +318,7 @@ class Trainer:
             "centralised": self.algo.centralised,
             "seed": run.seed,
             "train_config": run.train.model_dump(mode="json"),
+            "device": str(self.device),
         }
 
     def checkpoint(self, with_train_state: bool = True) -> dict:
@@ -347,8 +355,9 @@ class Trainer:
         expected = self.meta()
         for key in ("algo", "obs_spec_hash", "num_satellites", "obs_dim", "n_actions", "train_config"):
             if key == "train_config":
-                same = {k: v for k, v in meta[key].items() if k != "total_env_steps"} == {
-                    k: v for k, v in expected[key].items() if k != "total_env_steps"
+                free = ("total_env_steps", "device")  # a budget and a device may change on resume
+                same = {k: v for k, v in meta[key].items() if k not in free} == {
+                    k: v for k, v in expected[key].items() if k not in free
                 }
             else:
                 same = meta[key] == expected[key]
@@ -433,14 +442,19 @@ def train(
 
 
 def load_trainer(
-    run_dir: str | Path, steps: int | None = None, progress: bool = False, tensorboard: bool = True
+    run_dir: str | Path, steps: int | None = None, progress: bool = False, tensorboard: bool = True,
+    device: str | None = None,
 ) -> Trainer:
-    """A Trainer restored from ``run_dir``'s config.json and checkpoints/last.pt."""
+    """A Trainer restored from ``run_dir``'s config.json and checkpoints/last.pt (``device``: move it)."""
     run_dir = Path(run_dir)
+    if device is not None:
+        resolve_device(device)  # a clear error before anything is read
     data = ckpt.read_run_config(run_dir)
     try:
         if steps is not None:
             data["train"] = {**data.get("train", {}), "total_env_steps": steps}
+        if device is not None:
+            data["train"] = {**data.get("train", {}), "device": device}
         data["train"] = validate(data.get("train", {}))
         run = RunConfig.model_validate(data)
         run.scenario_model()
@@ -455,10 +469,11 @@ def load_trainer(
 
 
 def resume(
-    run_dir: str | Path, *, steps: int | None = None, progress: bool = False, tensorboard: bool = True
+    run_dir: str | Path, *, steps: int | None = None, device: str | None = None, progress: bool = False,
+    tensorboard: bool = True,
 ) -> TrainResult:
-    """Continue ``run_dir`` from its last checkpoint (``steps``: a new total budget)."""
-    return load_trainer(run_dir, steps, progress, tensorboard).fit()
+    """Continue ``run_dir`` from its last checkpoint (``steps``: a new total budget; ``device``: another device)."""
+    return load_trainer(run_dir, steps, progress, tensorboard, device=device).fit()
 
 
 def _json_safe(value):

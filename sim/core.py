@@ -772,6 +772,19 @@ class VectorConstellation:
         return {"action_mask": self.action_masks() if mask is None else mask, "alive": self.alive.copy(),
                 "time_s": self.t.copy()}
 
+    def subsatellite_lat_lon_deg(self) -> np.ndarray:
+        """Geodetic-sphere latitude and longitude [deg] of every satellite's nadir point now, (B, N, 2)."""
+        geo = self._geo
+        x, y, z = geo.r_hat
+        lon = np.rad2deg(np.arctan2(y, x) - geo.theta)
+        return np.stack([np.rad2deg(np.arcsin(np.clip(z, -1.0, 1.0))), (lon + 180.0) % 360.0 - 180.0], axis=-1)
+
+    def target_lat_lon_deg(self) -> np.ndarray:
+        """Latitude and longitude [deg] of every target of every env, (B, T, 2) (targets are on a sphere)."""
+        u = self.tgt_ecef
+        return np.stack([np.rad2deg(np.arcsin(np.clip(u[..., 2], -1.0, 1.0))),
+                         np.rad2deg(np.arctan2(u[..., 1], u[..., 0]))], axis=-1)
+
     def episode_stats(self) -> dict[str, np.ndarray]:
         """Running statistics of the current episode of every env (copies)."""
         return {key: val.copy() for key, val in self._stats.items()}

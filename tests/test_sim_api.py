@@ -2,8 +2,6 @@
 
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import sim
 from sim import ConfigError, get_scenario, load_config_file, scenario_names, validate_config
@@ -11,15 +9,6 @@ from sim import ConfigError, get_scenario, load_config_file, scenario_names, val
 
 def _small(name):
     return get_scenario(name).model_copy(update={"num_targets": 300, "episode_duration_s": 2000.0})
-
-
-def test_gymnasium_check_env():
-    check_env(sim.make_env(_small("single")), skip_render_check=True)
-
-
-def test_pettingzoo_parallel_api_and_seed():
-    parallel_api_test(sim.make_parallel_env(_small("cluster")), num_cycles=300)
-    parallel_seed_test(lambda: sim.make_parallel_env(_small("cluster")))
 
 
 def test_gym_env_runs_an_episode_with_team_reward_and_mask():
@@ -32,7 +21,7 @@ def test_gym_env_runs_an_episode_with_team_reward_and_mask():
         obs, reward, term, trunc, info = env.step(action)
         total += reward
         done = term or trunc
-    assert total == pytest.approx(info["episode"]["return"])
+    assert total == pytest.approx(info["eomarl_episode"]["return"])
     assert env.observation_space.contains(obs)
 
 

@@ -60,7 +60,7 @@ class HAPPO(OnPolicyAlgorithm):
         batch = self.prepare(buf)
         num = buf.steps * buf.num_envs
         adv = batch["adv"][:, 0]  # one team advantage (centralised critic)
-        factor = torch.ones(num)
+        factor = torch.ones(num, device=adv.device)
         stats: dict[str, list[float]] = {}
         self.last_order = torch.randperm(self.dims.n, generator=generator).tolist()
         self.last_factors = {}
