@@ -38,7 +38,12 @@ class SatelliteConfig(_Strict):
     panel_area_m2: float = Field(1.0, gt=0)
     panel_efficiency: float = Field(0.2, gt=0, le=1)
     base_power_w: float = Field(10.0, ge=0, description="always-on bus load [W]")
-    wheel_power_w: float = Field(1.2, ge=0, description="3 HR16 wheels x 0.4 W idle [W]")
+    wheel_base_power_w: float = Field(0.4, ge=0, description="per wheel, always on (Basilisk basePowerNeed) [W]")
+    wheel_elec_to_mech_efficiency: float = Field(
+        0.5, gt=0, le=1, description="motor efficiency: accelerating a wheel costs (Omega u) / this [-]")
+    wheel_mech_to_elec_efficiency: float = Field(
+        0.0, ge=-1, le=1,
+        description="braking recovers (Omega u) x this (BSK-RL: 0, nothing); negative: braking costs like accelerating")
     instrument_power_w: float = Field(30.0, ge=0, description="imager on, while capturing [W]")
     transmitter_power_w: float = Field(25.0, ge=0, description="while downlinking [W]")
     desat_power_w: float = Field(80.0, ge=0, description="thrusters while desaturating [W]")

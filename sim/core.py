@@ -60,6 +60,7 @@ from sim.orbit import (
 from sim.scenarios import get_scenario
 from sim.stations import station_unit_vectors
 from sim.vec3 import dot, matvec, norm, to_first, to_last
+from sim.wheel_power import kinetic_energy_j, motor_energy_j, path_energy_j
 
 # task kinds (internal); CAPTURE covers every capture slot
 CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3
@@ -82,8 +83,10 @@ class SatelliteArrays:
     wheel_inertia: np.ndarray
     inertia: np.ndarray  # (N, 3)
     panel_peak_w: np.ndarray
-    idle_power_w: np.ndarray
+    idle_power_w: np.ndarray  # bus + every wheel's base load
     kind_power_w: np.ndarray  # (N, 4): extra load per task kind
+    wheel_e2m: np.ndarray  # motor efficiency, electrical -> mechanical
+    wheel_m2e: np.ndarray  # braking recovery (0: none; < 0: braking costs like accelerating)
     slew_rate: np.ndarray
     slew_accel: np.ndarray
     settle_s: np.ndarray
@@ -106,9 +109,11 @@ class SatelliteArrays:
             wheel_inertia=arr(lambda s: s.wheel_spin_inertia_kg_m2),
             inertia=np.array([s.inertia_kg_m2 for s in sats], dtype=np.float64),
             panel_peak_w=arr(lambda s: s.panel_peak_power_w),
-            idle_power_w=arr(lambda s: s.base_power_w + s.wheel_power_w),
+            idle_power_w=arr(lambda s: s.base_power_w + 3 * s.wheel_base_power_w),
             kind_power_w=np.array([[s.instrument_power_w, s.transmitter_power_w, s.desat_power_w, 0.0]
                                    for s in sats], dtype=np.float64),
+            wheel_e2m=arr(lambda s: s.wheel_elec_to_mech_efficiency),
+            wheel_m2e=arr(lambda s: s.wheel_mech_to_elec_efficiency),
             slew_rate=arr(lambda s: s.slew_rate_rad_s),
             slew_accel=arr(lambda s: s.slew_accel_rad_s2),
             settle_s=arr(lambda s: s.settle_time_s),
@@ -226,6 +231,8 @@ class VectorConstellation:
         eye = np.eye(3)[:, :, None, None]
         self._c0 = np.broadcast_to(eye, (3, 3, b, n)).copy()  # DCM at the start of the last slew
         self._att = self._c0.copy()  # body <- inertial DCM at the current time
+        self._att_settled = self._c0.copy()  # DCM of the pointing mode at the current time
+        self._wheel_ref = np.zeros((3, b, n))  # settled wheel speeds the motor energy was last paid to
         self.slew_start = np.zeros((b, n))
         self.slew_dur = np.zeros((b, n))
         self.slew_rate_peak = np.zeros((b, n))
@@ -365,6 +372,8 @@ class VectorConstellation:
         self._h[:, envs] = c0[0] * h_body[0] + c0[1] * h_body[1] + c0[2] * h_body[2]
         self._torque[:, envs] = to_first(np.stack([d["torque"] for d in draws])) if rnd.attitude_disturbance else 0.0
         self._wheel[:, envs] = wheel_speeds(c0, self._h[:, envs], 0.0, self._inertia, sat.wheel_inertia)
+        self._att_settled[:, :, envs] = c0
+        self._wheel_ref[:, envs] = self._wheel[:, envs]
         for key in _STAT_KEYS:
             self._stats[key][envs] = 0.0
         # every window of a fresh episode closes after t = 0: the pointers at 0 are current already
@@ -431,15 +440,17 @@ class VectorConstellation:
         geo = self._geo if geo is None else geo
         return pointing_frame(self._boresight(geo, mode, tgt_ecef), geo.v_hat)
 
-    def _attitude(self) -> tuple[np.ndarray, np.ndarray]:
-        """Current DCM of every satellite (following any slew in progress) and its slew fraction."""
+    def _attitude(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Current DCM of every satellite (following any slew in progress), its slew fraction, and the
+        DCM of its pointing mode now (where it is, or will be once the slew ends)."""
         target = self._frames(self.mode, self._mode_ecef)
+        settled = target
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where(self.slew_dur > 0, (self.t[:, None] - self.slew_start) / self.slew_dur, 1.0)
         moving = frac < 1.0
         if moving.any():  # only satellites still slewing need the eigen-axis interpolation
             target = np.where(moving, interpolate_attitude(self._c0, target, frac), target)
-        return target, frac
+        return target, frac, settled
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -480,9 +491,16 @@ class VectorConstellation:
         # slew start: the stored momentum seen in the old and new body frames plus the slew's I*omega
         h_rate = self._inertia * (peak * axis)
         jw = sat.wheel_inertia
-        w_start = np.abs((matvec(c_now, self._h) - h_rate) / jw).max(0)
-        w_end = np.abs((matvec(c_new, self._h) - h_rate) / jw).max(0)
+        h_now, h_new = matvec(c_now, self._h), matvec(c_new, self._h)
+        spin_start, spin_end = (h_now - h_rate) / jw, (h_new - h_rate) / jw
+        w_start = np.abs(spin_start).max(0)
+        w_end = np.abs(spin_end).max(0)
         slew_wheel_fail = repoint & (np.maximum(w_start, w_end) >= sat.wheel_limit_rad_s)
+        # wheel motor energy of the slew (sim.wheel_power), charged when it starts: settled -> spun up
+        # with the slew rate -> same rate at the new attitude -> settled at the new attitude
+        slew_energy = np.where(repoint, path_energy_j([h_now / jw, spin_start, spin_end, h_new / jw], jw,
+                                                      sat.wheel_e2m, sat.wheel_m2e), 0.0)
+        self._wheel_ref = np.where(repoint, h_new / jw, self._wheel_ref)
 
         self._c0 = np.where(repoint, c_now, self._c0)
         self.slew_start = np.where(repoint, t0[:, None], self.slew_start)
@@ -517,13 +535,9 @@ class VectorConstellation:
         t1 = np.maximum(t1, t0)
         dt = (t1 - t0)[:, None]
 
-        # --- power (Eq.: dE/dt = P_solar - P_load; panel normal is -boresight)
+        # --- power, part 1: solar input over [t0, t1] (the pointing of this step's tasks)
         energy_in = self._solar_energy(t0, t1)
         load = sat.idle_power_w + self._kind_power[self.task_kind * n + self._sat_idx]
-        energy_out = load * dt
-        battery = self.battery_j + energy_in - energy_out
-        battery_fail = alive & (battery <= 0.0)
-        self.battery_j = np.where(alive, np.minimum(np.maximum(battery, 0.0), sat.battery_capacity_j), self.battery_j)
 
         # --- storage: downlink drains inside a station window, captures add images
         downlinking = alive & (self.task_kind == DOWNLINK)
@@ -564,6 +578,19 @@ class VectorConstellation:
         # --- advance time, refresh attitude/wheels, failures
         self.t = t1
         self._refresh()
+
+        # --- power, part 2 (Eq.: dE/dt = P_solar - P_load; panel normal is -boresight): loads, plus the
+        # wheel motor energy of the slew and of the momentum that tracking, disturbance and
+        # desaturation moved between the wheels (settled speeds at t0 -> at t1)
+        settled = matvec(self._att_settled, self._h) / sat.wheel_inertia
+        track_energy = motor_energy_j(kinetic_energy_j(self._wheel_ref, sat.wheel_inertia),
+                                      kinetic_energy_j(settled, sat.wheel_inertia), sat.wheel_e2m, sat.wheel_m2e)
+        self._wheel_ref = settled
+        wheel_energy = np.where(alive, slew_energy + track_energy, 0.0)
+        energy_out = load * dt + wheel_energy
+        battery = self.battery_j + energy_in - energy_out
+        battery_fail = alive & (battery <= 0.0)
+        self.battery_j = np.where(alive, np.minimum(np.maximum(battery, 0.0), sat.battery_capacity_j), self.battery_j)
         wheel_fail = alive & (np.abs(self._wheel).max(0) >= sat.wheel_limit_rad_s)
         failed = alive & (battery_fail | wheel_fail | slew_wheel_fail)
         self.alive = alive & ~failed
@@ -595,6 +622,7 @@ class VectorConstellation:
             "downlinked_bits": downlinked,
             "energy_in_j": energy_in,
             "energy_out_j": energy_out,
+            "wheel_motor_energy_j": wheel_energy,
             "step_duration_s": dt[:, 0],
             "invalid_action": invalid,
         }
@@ -647,8 +675,8 @@ class VectorConstellation:
     def _refresh(self) -> None:
         """Recompute geometry, attitude, wheel speeds and the opportunity lists after time moved."""
         self._geometry()
-        c, frac = self._attitude()
-        self._att = c
+        c, frac, settled = self._attitude()
+        self._att, self._att_settled = c, settled
         rate = np.where(frac < 1.0, self.slew_rate_peak * self._axis, 0.0)
         self._wheel = wheel_speeds(c, self._h, rate, self._inertia, self.sat.wheel_inertia)
         self._update_lists()
