@@ -203,28 +203,34 @@ def _newton(pas: _Passes, cos_lambda: float, t: np.ndarray) -> np.ndarray:
     return t
 
 
-def shadow_function(params: OrbitParams, t: np.ndarray, jd0: float) -> np.ndarray:
-    """Positive inside the Earth's cylindrical shadow: -r_hat . s_hat - sqrt(1 - (R/a)^2)."""
+def shadow_function(params: OrbitParams, t: np.ndarray, jd0: float, frame: np.ndarray | None = None) -> np.ndarray:
+    """Positive inside the Earth's cylindrical shadow: -r_hat . s_hat - sqrt(1 - (R/a)^2).
+
+    ``frame``: DCM of the orbits' inertial frame relative to J2000 (None: J2000).
+    """
     from sim.constants import R_EARTH_M
 
     r_hat = eci_unit(params, t)
-    sun = sun_direction_eci(jd0 + t / 86400.0)
+    sun = sun_direction_eci(jd0 + t / 86400.0, frame)
     return -np.sum(r_hat * sun, axis=-1) - np.sqrt(1.0 - (R_EARTH_M / params.a) ** 2)
 
 
 def eclipse_windows(params: OrbitParams, jd0: float, t_start_s: float, t_end_s: float,
-                    grid_s: float = 60.0) -> Windows:
-    """Eclipse intervals of R circular orbits overlapping [t_start, t_end] (cylindrical shadow)."""
+                    grid_s: float = 60.0, frame: np.ndarray | None = None) -> Windows:
+    """Eclipse intervals of R circular orbits overlapping [t_start, t_end] (cylindrical shadow).
+
+    ``frame``: DCM of the orbits' inertial frame relative to J2000 (None: J2000).
+    """
     grid = np.arange(t_start_s - 3000.0, t_end_s + 3000.0 + grid_s, grid_s)
     ex = params.expand(1)
-    g = shadow_function(ex, grid[None, :], jd0)  # (R, M)
+    g = shadow_function(ex, grid[None, :], jd0, frame)  # (R, M)
     rows, cols = np.nonzero(np.diff(np.sign(g), axis=1) != 0)
     lo, hi = grid[cols], grid[cols + 1]
     sub = _take(params, rows)
-    g_lo = shadow_function(sub, lo, jd0)
+    g_lo = shadow_function(sub, lo, jd0, frame)
     for _ in range(30):  # 60 s / 2^30: sub-microsecond edges
         mid = 0.5 * (lo + hi)
-        g_mid = shadow_function(sub, mid, jd0)
+        g_mid = shadow_function(sub, mid, jd0, frame)
         same = np.sign(g_mid) == np.sign(g_lo)
         lo, g_lo = np.where(same, mid, lo), np.where(same, g_mid, g_lo)
         hi = np.where(same, hi, mid)

@@ -49,13 +49,21 @@ from sim.attitude import (
 )
 from sim.config import ScenarioConfig
 from sim.constants import R_EARTH_M
-from sim.ephemeris import earth_rotation_angle, gmst_rad, julian_date, sun_direction_eci
+from sim.ephemeris import (
+    earth_rotation_angle,
+    gmst_rad,
+    iau_pole_frame,
+    iau_prime_meridian_rad,
+    julian_date,
+    sun_direction_eci,
+)
 from sim.orbit import (
     CircularOrbits,
     CommonRateStates,
     central_angle_rad,
     ecef_to_eci_components,
     eci_state_components,
+    rotate_orbits,
 )
 from sim.scenarios import get_scenario
 from sim.stations import station_unit_vectors
@@ -172,8 +180,11 @@ class VectorConstellation:
         self.sat = SatelliteArrays.from_config(cfg)
         self._inertia = np.ascontiguousarray(self.sat.inertia.T)[:, None, :]  # (3, 1, N) component-first
         self.jd0 = julian_date(cfg.epoch_utc)
-        self.theta0 = gmst_rad(self.jd0)
-        self.orbits = build_orbits(cfg, self.theta0)
+        # inertial axes: the IAU Earth pole frame (sim.ephemeris), in which Earth-fixed = Rz(W) inertial
+        self.pole_frame = iau_pole_frame(self.jd0)
+        self.theta0 = iau_prime_meridian_rad(self.jd0)
+        self.orbits_j2000 = build_orbits(cfg, gmst_rad(self.jd0))  # the scenario's elements, J2000 axes
+        self.orbits = rotate_orbits(self.orbits_j2000, self.pole_frame, self.theta0)
         self._params = self.orbits.params()
         self._states = CommonRateStates(self._params) if CommonRateStates.applies(self._params) else \
             functools.partial(eci_state_components, self._params)
@@ -194,7 +205,7 @@ class VectorConstellation:
         gs = point_windows(self._params, stations, np.zeros(n, dtype=np.int64), float(np.cos(lam_gs)),
                            0.0, self._duration)
         self.gs_open, self.gs_close, _, _ = pack_windows(gs, n, sort_by="open", merge_overlaps=True)
-        ecl = eclipse_windows(self._params, self.jd0, 0.0, self._duration)
+        ecl = eclipse_windows(self._params, self.jd0, 0.0, self._duration, frame=self.pole_frame)
         self.ecl_start, self.ecl_end, _, _ = pack_windows(ecl, n, sort_by="open")
         # both lists are disjoint and sorted, so "the current or next window" is a pointer per satellite
         self._gs = _WindowList(self.gs_open, self.gs_close)
@@ -417,7 +428,7 @@ class VectorConstellation:
     def _geometry_at(self, t: np.ndarray) -> _Geometry:
         """Satellite, Sun and Earth-rotation geometry of every satellite at env times t (B,)."""
         r_hat, v_hat = self._states(t[:, None])
-        sun = to_first(sun_direction_eci(self.jd0 + t / 86400.0))[:, :, None]  # (3, B, 1)
+        sun = to_first(sun_direction_eci(self.jd0 + t / 86400.0, self.pole_frame))[:, :, None]  # (3, B, 1)
         return _Geometry(r_hat, v_hat, sun, earth_rotation_angle(self.theta0, t)[:, None])
 
     def _geometry(self) -> None:

@@ -1,8 +1,17 @@
 """Time, Earth orientation and the Sun: low-precision models adequate for hours-long episodes.
 
-- GMST: IAU-82 expression, Vallado (2013) Eq. 3-47 (UT1 taken equal to UTC).
-- Sun direction: Astronomical Almanac low-precision formulae, Vallado Algorithm 29
-  (accuracy about 0.01 deg, far below what eclipse edges need).
+- Earth orientation as Basilisk takes it from SPICE's ``IAU_EARTH`` frame: the IAU WGCCRE 2009
+  model (Archinal et al. 2011, Table 1) relative to J2000, pole right ascension
+  alpha0 = -0.641 T deg and declination delta0 = 90 - 0.557 T deg, prime meridian
+  W = 190.147 + 360.9856235 d deg (T Julian centuries, d days of TDB since J2000; TDB = UTC +
+  69.184 s, i.e. TT - UTC with the 37 leap seconds in force since 2017). Body-fixed =
+  Rz(W) Rx(90 deg - delta0) Rz(90 deg + alpha0) J2000. The simulator's inertial frame is the
+  *pole frame* Rx(90 deg - delta0) Rz(90 deg + alpha0) J2000 (z on the IAU pole, about which J2
+  acts), so Earth-fixed = Rz(W) pole frame and the sidereal angle is W. The older GMST-on-J2000
+  model (kept as :func:`gmst_rad`, Vallado (2013) Eq. 3-47) differs by about 0.39 deg in 2024.
+- Sun direction: Astronomical Almanac low-precision formulae, Vallado Algorithm 29 (accuracy about
+  0.01 deg), reduced from the mean ecliptic and equinox of date to J2000 by the general precession
+  in longitude, 1.396971 deg per century (Meeus, Astronomical Algorithms, Ch. 25).
 - Earth shadow: cylindrical model (Vallado Sec. 5.3): for a circular orbit of radius a the
   satellite is shadowed when r_hat . s_hat < -sqrt(1 - (R/a)^2).
 """
@@ -13,8 +22,6 @@ import math
 from datetime import UTC, datetime
 
 import numpy as np
-
-from sim.constants import OMEGA_EARTH_RAD_S
 
 
 def julian_date(epoch_utc: str) -> float:
@@ -33,20 +40,54 @@ def gmst_rad(jd_ut1: float) -> float:
     return math.fmod(seconds * (2.0 * math.pi / 86400.0), 2.0 * math.pi) % (2.0 * math.pi)
 
 
+TDB_MINUS_UTC_S = 69.184
+"""TT - UTC = 32.184 s + 37 leap seconds (IERS, since 2017-01-01); TDB - TT < 2 ms is ignored."""
+IAU_EARTH_RATE_RAD_S = math.radians(360.9856235) / 86400.0
+"""Rate of the IAU prime meridian W [rad/s]."""
+
+
+def _tdb_days(jd_utc: float) -> float:
+    return jd_utc + TDB_MINUS_UTC_S / 86400.0 - 2451545.0
+
+
+def _rot_x(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+
+
+def _rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def iau_pole_frame(jd_utc: float) -> np.ndarray:
+    """DCM pole frame <- J2000 at a Julian date (UTC): Rx(90 deg - delta0) Rz(90 deg + alpha0), (3, 3)."""
+    t = _tdb_days(jd_utc) / 36525.0
+    alpha0, delta0 = math.radians(-0.641 * t), math.radians(90.0 - 0.557 * t)
+    return _rot_x(math.pi / 2 - delta0) @ _rot_z(math.pi / 2 + alpha0)
+
+
+def iau_prime_meridian_rad(jd_utc: float) -> float:
+    """IAU prime-meridian angle W [rad] in [0, 2 pi) at a Julian date (UTC): the sidereal angle in the pole frame."""
+    return math.radians(math.fmod(190.147 + 360.9856235 * _tdb_days(jd_utc), 360.0)) % (2.0 * math.pi)
+
+
 def earth_rotation_angle(theta0_rad: float | np.ndarray, t_s: np.ndarray) -> np.ndarray:
-    """Sidereal angle [rad] at mission time ``t_s`` given its value at the epoch."""
-    return theta0_rad + OMEGA_EARTH_RAD_S * np.asarray(t_s)
+    """Sidereal angle [rad] at mission time ``t_s`` given its value at the epoch (IAU rate)."""
+    return theta0_rad + IAU_EARTH_RATE_RAD_S * np.asarray(t_s)
 
 
-def sun_direction_eci(jd: float | np.ndarray) -> np.ndarray:
-    """Unit vector Earth->Sun in the ECI (mean equator/equinox of date) frame; shape (..., 3).
+def sun_direction_eci(jd: float | np.ndarray, frame: np.ndarray | None = None) -> np.ndarray:
+    """Unit vector Earth->Sun on J2000 axes (or on ``frame`` @ J2000 axes, e.g. the pole frame), (..., 3).
 
-    Vallado (2013) Algorithm 29.
+    Vallado (2013) Algorithm 29, reduced to the J2000 equinox (see the module docstring).
     """
     t = (np.asarray(jd, dtype=np.float64) - 2451545.0) / 36525.0
     mean_long = np.deg2rad(280.460 + 36000.771 * t)
     mean_anom = np.deg2rad(357.5291092 + 35999.05034 * t)
-    ecl_long = mean_long + np.deg2rad(1.914666471 * np.sin(mean_anom) + 0.019994643 * np.sin(2 * mean_anom))
-    obliquity = np.deg2rad(23.439291 - 0.0130042 * t)
-    return np.stack([np.cos(ecl_long), np.cos(obliquity) * np.sin(ecl_long),
-                     np.sin(obliquity) * np.sin(ecl_long)], axis=-1)
+    ecl_long = mean_long + np.deg2rad(1.914666471 * np.sin(mean_anom) + 0.019994643 * np.sin(2 * mean_anom)
+                                      - 1.396971 * t)
+    obliquity = np.deg2rad(23.439291)  # mean obliquity of J2000
+    sun = np.stack([np.cos(ecl_long), np.cos(obliquity) * np.sin(ecl_long),
+                    np.sin(obliquity) * np.sin(ecl_long)], axis=-1)
+    return sun if frame is None else sun @ np.asarray(frame).T

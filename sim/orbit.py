@@ -186,3 +186,24 @@ def central_angle_rad(a_m: float | np.ndarray, min_elevation_rad: float) -> np.n
     """
     eta = np.arcsin(R_EARTH_M * np.cos(min_elevation_rad) / np.asarray(a_m))
     return np.pi / 2 - min_elevation_rad - eta
+
+
+def rotate_orbits(orbits: CircularOrbits, frame: np.ndarray, theta0_rad: float) -> CircularOrbits:
+    """The same circular orbits with elements on the axes ``frame`` @ (their axes), (3, 3) DCM.
+
+    Position and orbit normal at the epoch are rotated and the elements read back: inclination
+    from the normal, RAAN from its node, argument of latitude from the node to the position.
+    ``theta0_rad``: sidereal angle at the epoch in the new frame.
+    """
+    i, node, u = orbits.inc_rad, orbits.raan0_rad, orbits.u0_rad
+    cn, sn, ci, si, cu, su = np.cos(node), np.sin(node), np.cos(i), np.sin(i), np.cos(u), np.sin(u)
+    r = np.stack([cn * cu - sn * su * ci, sn * cu + cn * su * ci, su * si])  # (3, R)
+    h = np.stack([sn * si, -cn * si, ci])
+    r, h = frame @ r, frame @ h
+    inc = np.arccos(np.clip(h[2], -1.0, 1.0))
+    raan = np.arctan2(h[0], -h[1])
+    n_hat = np.stack([np.cos(raan), np.sin(raan), np.zeros_like(raan)])
+    m_hat = np.cross(h, n_hat, axis=0)
+    u_new = np.arctan2((r * m_hat).sum(0), (r * n_hat).sum(0))
+    return CircularOrbits(orbits.a_m, inc, raan % (2 * np.pi), u_new % (2 * np.pi), theta0_rad)
+

@@ -56,7 +56,7 @@ def test_energy_balance_matches_integral_of_power():
             # already sun-pointing for the whole step: collected energy = P_peak * (sunlit seconds),
             # sunlit seconds from a 0.1 s scan of the shadow function itself
             grid = np.arange(t1 - dt, t1, 0.1) + 0.05
-            lit = shadow_function(env._params, grid, env.jd0) <= 0
+            lit = shadow_function(env._params, grid, env.jd0, env.pole_frame) <= 0
             np.testing.assert_allclose(info["energy_in_j"][0, 0], sat.panel_peak_w[0] * lit.sum() * 0.1,
                                        rtol=2e-3, atol=30.0)
             checked += 1

@@ -52,7 +52,13 @@ def test_eclipse_fraction_beta_zero():
     # equinox and an equatorial orbit: the Sun lies in the orbit plane (beta ~ 0)
     orb, jd = _orbits(inc=0.0, u0=0.0, epoch="2024-03-20T03:06:00")
     sun = sun_direction_eci(jd)
-    assert abs(sun[2]) < 1e-3
+    # on J2000 axes the equinox of date lies 1.397 deg/century of precession east of J2000's:
+    # the Sun at the 2024 equinox is at ecliptic longitude -0.338 deg, declination -0.134 deg (beta ~ 0)
+    t = (jd - 2451545.0) / 36525.0
+    assert math.degrees(math.atan2(sun[1], sun[0])) == pytest.approx(-1.396971 * t * math.cos(math.radians(23.44)),
+                                                                     abs=0.02)
+    assert sun[2] == pytest.approx(math.sin(math.radians(23.439291)) * math.sin(math.radians(-1.396971 * t)),
+                                   abs=2e-4)
     w = eclipse_windows(orb.params(), jd, 0.0, 3 * 5677.0)
     durations = w.close_s - w.open_s
     keplerian = math.asin(R_EARTH_M / A) / math.pi * orb.period_s[0]  # cylindrical shadow
@@ -132,3 +138,37 @@ def test_closed_form_track_terms_match_the_vector_model():
     np.testing.assert_allclose(dpq, np.sum(dr * q, axis=1), atol=1e-15)
     np.testing.assert_allclose(w2, np.sum(dr * dr, axis=1), rtol=1e-10)
     np.testing.assert_allclose(triple, np.sum(np.cross(r, dr) * q, axis=1), atol=1e-15)
+
+
+def test_iau_earth_orientation_against_hand_values():
+    from sim.ephemeris import iau_pole_frame, iau_prime_meridian_rad
+
+    jd = julian_date("2024-07-01T00:00:00")
+    t = (jd + 69.184 / 86400.0 - 2451545.0) / 36525.0
+    pole = iau_pole_frame(jd)
+    # the IAU pole sits 0.557 T deg from J2000's z, toward right ascension alpha0 + 180 deg
+    assert math.degrees(math.acos(pole[2, 2])) == pytest.approx(0.557 * t, rel=1e-6)
+    np.testing.assert_allclose(pole @ pole.T, np.eye(3), atol=1e-15)
+    w = iau_prime_meridian_rad(jd)
+    d = jd + 69.184 / 86400.0 - 2451545.0
+    assert math.degrees(w) == pytest.approx((190.147 + 360.9856235 * d) % 360.0, abs=1e-9)
+    # Greenwich in J2000: IAU_EARTH vs the older GMST-on-J2000 model differ by ~0.39 deg in 2024
+    c, s_ = math.cos(w), math.sin(w)
+    greenwich_iau = pole.T @ np.array([[c, s_, 0.0], [-s_, c, 0.0], [0.0, 0.0, 1.0]]).T @ np.array([1.0, 0.0, 0.0])
+    g = gmst_rad(jd)
+    greenwich_gmst = np.array([math.cos(g), math.sin(g), 0.0])
+    assert math.degrees(math.acos(greenwich_iau @ greenwich_gmst)) == pytest.approx(0.39, abs=0.02)
+
+
+def test_rotating_orbit_elements_keeps_the_physical_orbit():
+    from sim.ephemeris import iau_pole_frame
+    from sim.orbit import eci_state, rotate_orbits
+
+    orb, jd = _orbits(n=3, inc=50.0, raan=30.0, u0=225.0)
+    frame = iau_pole_frame(jd)
+    new = rotate_orbits(orb, frame, 1.0)
+    r0, v0 = eci_state(orb.params(), np.zeros((3, 1)))
+    r1, v1 = eci_state(new.params(), np.zeros((3, 1)))
+    np.testing.assert_allclose(r1[:, 0], r0[:, 0] @ frame.T, atol=1e-6)  # metres
+    np.testing.assert_allclose(v1[:, 0], v0[:, 0] @ frame.T, atol=1e-9)
+    assert abs(math.degrees(new.inc_rad[0]) - 50.0) < 0.14  # tilted by at most the pole offset

@@ -122,7 +122,7 @@ def run_physics(scenario: str, seed: int = 0, num_targets: int | None = None) ->
     wall0 = time.time()
     cfg = physics_config(scenario, num_targets)
     ours = VectorConstellation(cfg, num_envs=1, seed=seed, autoreset=False)
-    bsk = build_env(cfg, ours.orbits)
+    bsk = build_env(cfg, ours.orbits_j2000)
     bsk.reset(EpisodeDraw.from_sim(ours, 0, seed=seed))
     n, k, dur = ours.n, ours.k, cfg.episode_duration_s
     utc = spice_utc(cfg.epoch_utc)
@@ -148,7 +148,7 @@ def run_physics(scenario: str, seed: int = 0, num_targets: int | None = None) ->
             penumbra_s.append(float(np.median(ud[: min(len(ud), len(pd))] - pd[: min(len(ud), len(pd))])))
         b_s, b_e = _bskrl_eclipses(sat, dur)
         ecl_bskrl_err += [compare.match_events(inside(ours_s), b_s), compare.match_events(inside(ours_e), b_e)]
-        r_o, _ = eci_state(ours._params, t_d[:, None])
+        r_o = eci_state(ours._params, t_d[:, None])[0] @ ours.pole_frame  # pole frame -> J2000
         traj_err_km.append(np.linalg.norm(r_d - r_o[:, i], axis=-1) / 1e3)
 
     # --- the scripted run, both simulators
@@ -205,7 +205,7 @@ def run_physics(scenario: str, seed: int = 0, num_targets: int | None = None) ->
     bsk_script_s = time.time() - t0
 
     # positions at Basilisk's step ends (full dynamics)
-    r_o, v_o = eci_state(ours._params, rb["t"][:, None])
+    r_o, v_o = (x @ ours.pole_frame for x in eci_state(ours._params, rb["t"][:, None]))  # -> J2000
     dyn_err = np.linalg.norm(rb["r"] - r_o, axis=-1) / 1e3  # (T, N) km
     ric = compare.ric_errors(r_o, v_o, rb["r"]) / 1e3
     # battery / storage on a common grid

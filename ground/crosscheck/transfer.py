@@ -100,7 +100,7 @@ def run_transfer(scenario: str, policies: list[str], episodes: int, seed: int = 
     cfg = get_scenario(scenario)
     spec = get_spec(cfg.observation, cfg.k)
     probe = VectorConstellation(cfg, num_envs=1, seed=seed, autoreset=False)
-    bsk = build_env(cfg, probe.orbits)
+    bsk = build_env(cfg, probe.orbits_j2000)
     rows = []
     for name in policies:
         row = {"scenario": cfg.name, "policy": name if name != "bundle" else f"bundle:{Path(bundle).name}",
