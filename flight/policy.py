@@ -55,7 +55,7 @@ API for the flight runtime::
    :data:`SELFTEST_TOLERANCE`, and single-observation calls run (:class:`PolicySelfTestError`).
 
 The session uses 1 intra-op and 1 inter-op thread, sequential execution, every graph
-optimisation, and no spin-waiting (see ../shared/design/flight-notes.md).
+optimisation, and no spin-waiting.
 
 Every error carries a stable ``code`` (e.g. ``"hash_mismatch"``) for event logs. A
 :class:`FlightPolicy` is not thread-safe (it reuses its input buffers): one caller at a time.

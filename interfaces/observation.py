@@ -19,7 +19,7 @@ time_fraction           t / mission duration                                    
 ======================  ==========================================================  ========
 
 ``paper18`` reproduces the 18-feature layout of the paper's code (storage first, no window
-close times for targets, time_scale 5700 s): see ``../shared/design/paper-settings.md``.
+close times for targets, time_scale 5700 s): the paper, Sec. II, and its supplement.
 The global state for centralised critics is the concatenation of the N local observations.
 """
 

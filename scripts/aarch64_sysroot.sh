@@ -6,7 +6,7 @@
 # Needs: apt with the arm64 architecture enabled (`dpkg --add-architecture arm64 && apt-get
 # update`, done here when run as root) and qemu-user-static. The packages are fetched with
 # `apt-get download` and unpacked with `dpkg -x`: nothing is installed on the host.
-# Trap (../shared/design/flight-notes.md): onnxruntime segfaults on import under qemu unless
+# Trap: onnxruntime segfaults on import under qemu unless
 # the sysroot has an ARM-style proc/cpuinfo (qemu's -L serves it in place of the host's).
 set -euo pipefail
 DIR=${1:-.cache/aarch64-sysroot}

@@ -9,7 +9,7 @@ with a bang-coast-bang rate profile (max rate w, max acceleration alpha): t = 2 
 alpha) when theta <= w^2 / alpha, else theta / w + w / alpha (Wie, Space Vehicle Dynamics
 and Control, Sec. 7.3).
 
-Wheels (../shared/design/sim-notes.md): with no external torque the total angular momentum
+Wheels: with no external torque the total angular momentum
 H (inertial) is constant; the wheels hold H_body = C H - I omega_body. Re-pointing moves the
 same stored momentum between wheels, a slew adds -I omega, disturbance torque adds to H and
 thrusters (desaturation) remove it. Wheel speed Omega = H_wheel / J_s per axis.

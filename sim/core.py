@@ -3,7 +3,7 @@
 ``VectorConstellation(config, num_envs=B)`` steps B independent episodes of an N-satellite
 scenario at once; every state variable is a numpy array shaped (B, N, ...). One call of
 :meth:`VectorConstellation.step` is one decision step (BSK-RL semantics,
-``../shared/design/bsk-defaults.md``):
+as read from BSK-RL 1.3.8, see docs/fidelity.md):
 
 - every satellite submits an action (see :mod:`interfaces.actions`); re-selecting the task a
   satellite is already doing continues it, anything else starts a new task (and a slew);

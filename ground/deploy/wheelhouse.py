@@ -7,7 +7,7 @@ are pinned to the versions of the ground environment running this (the ones the 
 exported and tested with); ``pip`` itself is added so the target needs no ``ensurepip``.
 
 onnxruntime for aarch64 exists only under ``manylinux_2_28_aarch64`` (glibc >= 2.28); the
-``manylinux2014`` tag alone finds only 1.16.3 (../shared/design/flight-notes.md).
+``manylinux2014`` tag alone finds only 1.16.3.
 ``offline=True`` resolves from ``find_links`` only (``--no-index``): CI and air-gapped ground.
 """
 
