@@ -75,9 +75,9 @@ def _percentiles(ns: np.ndarray) -> dict[str, float]:
 
 
 def _default_policy():
-    from ground.algos import EnvDims, build
-    from ground.config import resolve
     from ground.export import StaticPolicy
+    from ground.rl.algos import EnvDims, build
+    from ground.rl.config import resolve
     from sim import get_scenario
 
     cfg = get_scenario(SCENARIO)

@@ -185,7 +185,7 @@ def _export_bundle(out: Path) -> Path | None:
     code = (
         "import sys, numpy as np, torch\n"
         "from ground.export import StaticPolicy, export_policy\n"
-        "from ground.nets import Actor\n"
+        "from ground.rl.nets import Actor\n"
         "from interfaces import DEFAULT_SPEC as S\n"
         "torch.manual_seed(0)\n"
         "a = Actor(S.obs_dim, S.n_actions, hidden=(64, 64)).eval()\n"

@@ -12,7 +12,7 @@ def _bundle(tmp: Path) -> Path:
     import torch
 
     from ground.export import StaticPolicy, export_policy, rollout_observations
-    from ground.nets import Actor
+    from ground.rl.nets import Actor
     from interfaces import DEFAULT_SPEC
 
     torch.manual_seed(0)

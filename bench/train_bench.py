@@ -31,7 +31,7 @@ TARGET_RATIO = 1.10
 
 
 def _throughput(algo: str, updates: int) -> dict:
-    from ground.train import Trainer, make_run_config
+    from ground.rl.train import Trainer, make_run_config
 
     scenario = "single" if algo == "ppo" else SCENARIO
     trainer = Trainer(make_run_config(algo, scenario, seed=0))
@@ -60,7 +60,7 @@ def _train(run_dir: str, budget: int, share_actor: bool) -> dict:
     """Train one MAPPO variant into ``run_dir``: its env steps and wall seconds."""
     import torch
 
-    from ground.train import Trainer, make_run_config
+    from ground.rl.train import Trainer, make_run_config
 
     torch.set_num_threads(1)
     overrides = {"total_env_steps": budget, "share_actor": share_actor}
@@ -81,7 +81,7 @@ def _quality(quick: bool) -> dict:
     import subprocess
     import sys
 
-    from ground.evaluate import evaluate
+    from ground.rl.evaluate import evaluate
 
     budget = QUALITY_STEPS["quick" if quick else "full"]
     episodes = 8 if quick else 32

@@ -1,15 +1,16 @@
-"""Ground segment: training (PPO, centralised PPO, IPPO, MAPPO, HAPPO), evaluation, checkpoints.
+"""Ground segment: everything that runs on the ground, by job.
 
 ======================  ===============================================================
-module                  role
+package / module        job
 ======================  ===============================================================
-``ppo_core``            masked categorical, GAE, ValueNorm, rollout buffer, PPO losses
-``nets``                Actor / SharedActor / JointActor / Critic MLPs
-``algos/``              one short file per algorithm over ``algos/base.py``
-``config``              TrainConfig; defaults and presets in ``configs/algorithms.toml``
-``train``               rollout + update loop, logging, checkpoints, ``--resume``
-``checkpoint``          run-directory layout, checkpoint format, ``load_policy`` contract
-``evaluate``            seeded evaluation of runs and baselines
-``cli_train``           ``eomarl train`` / ``eomarl eval`` (``register(app)``)
+``rl/``                 trainers (PPO, centralised PPO, IPPO, MAPPO, HAPPO), checkpoints, evaluation
+``cli/``                the ``eomarl`` command line, one module per command group
+``export``              trained policy -> ONNX flight bundle (manifest, self-test)
+``deploy/``             flight package for embedded Linux (wheelhouse, systemd unit)
+``sitl/``               software-in-the-loop mission harness (flight processes over MAVLink)
+``experiments/``        the paper's studies: scheduling, aggregation, plots
+``crosscheck/``         comparison with Basilisk / BSK-RL
+``demo``                ``make demo``: train, export, fly, in a few minutes
+``io``                  atomic file writes
 ======================  ===============================================================
 """

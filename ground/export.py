@@ -75,7 +75,7 @@ class ExportError(EomarlError, ValueError):
 
 
 class PolicyLike(Protocol):
-    """What the exporter needs of a trained policy (``ground.checkpoint.LoadedPolicy`` has it)."""
+    """What the exporter needs of a trained policy (``ground.rl.checkpoint.LoadedPolicy`` has it)."""
 
     algo: str
     scenario: str
@@ -492,7 +492,7 @@ def default_bundle_dir(run_dir: str | Path) -> Path:
 def export_run(run_dir: str | Path, out: str | Path | None = None, *, which: str = "last",
                parity_samples: int = PARITY_SAMPLES, seed: int = 0, force: bool = False) -> ExportResult:
     """Export run directory (or ``.pt`` checkpoint) ``run_dir`` to ``out`` (default ``bundles/<run name>``)."""
-    from ground.checkpoint import checkpoint_path, load_policy
+    from ground.rl.checkpoint import checkpoint_path, load_policy
 
     policy = load_policy(run_dir, which)
     out = Path(out) if out is not None else default_bundle_dir(run_dir)

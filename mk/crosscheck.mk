@@ -28,12 +28,12 @@ $(BSK_STAMP): pyproject.toml
 	touch $(BSK_STAMP)
 
 crosscheck-physics: $(BSK_STAMP)
-	BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) $(BSK_BIN)/python -m ground.cli_crosscheck physics \
+	BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) $(BSK_BIN)/python -m ground.cli.crosscheck physics \
 		--scenario single --scenario cluster --scenario walker
 
 crosscheck-transfer: $(BSK_STAMP)
 	for s in single cluster; do \
-		BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) $(BSK_BIN)/python -m ground.cli_crosscheck transfer \
+		BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) $(BSK_BIN)/python -m ground.cli.crosscheck transfer \
 			--scenario $$s --episodes $(CROSSCHECK_EPISODES) $(if $(CROSSCHECK_BUNDLE),--bundle $(CROSSCHECK_BUNDLE)) \
 			|| exit 1; \
 	done
@@ -47,4 +47,4 @@ crosscheck: crosscheck-physics crosscheck-transfer crosscheck-test
 
 # rebuild markdown + plot from the committed JSON (main venv, no Basilisk)
 crosscheck-report: $(STAMP)
-	$(BIN)/python -m ground.cli_crosscheck report
+	$(BIN)/python -m ground.cli.crosscheck report

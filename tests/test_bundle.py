@@ -15,7 +15,7 @@ from onnx import TensorProto, helper
 
 from flight import policy as fp
 from ground.export import StaticPolicy, export_policy, rollout_observations, torch_logits
-from ground.nets import Actor
+from ground.rl.nets import Actor
 from interfaces import DEFAULT_SPEC, EomarlError, SpecError
 
 torch.set_num_threads(1)

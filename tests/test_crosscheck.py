@@ -212,7 +212,7 @@ def test_crosscheck_modules_import_without_basilisk():
     before = {m for m in sys.modules if m.startswith(("Basilisk", "bsk_rl"))}
     for mod in ("ground.crosscheck", "ground.crosscheck.offline", "ground.crosscheck.bsk_env",
                 "ground.crosscheck.adapter", "ground.crosscheck.physics", "ground.crosscheck.transfer",
-                "ground.crosscheck.compare", "ground.crosscheck.report", "ground.cli_crosscheck"):
+                "ground.crosscheck.compare", "ground.crosscheck.report", "ground.cli.crosscheck"):
         importlib.import_module(mod)
     after = {m for m in sys.modules if m.startswith(("Basilisk", "bsk_rl"))}
     assert after == before
@@ -225,7 +225,7 @@ def test_cli_registers_and_report_rebuilds_from_json(tmp_path):
     import typer
     from typer.testing import CliRunner
 
-    from ground.cli_crosscheck import register
+    from ground.cli.crosscheck import register
 
     app = typer.Typer()
 
@@ -253,7 +253,7 @@ def test_cli_physics_without_basilisk_fails_cleanly():
     import typer
     from typer.testing import CliRunner
 
-    from ground.cli_crosscheck import register
+    from ground.cli.crosscheck import register
 
     app = typer.Typer()
 

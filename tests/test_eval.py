@@ -12,11 +12,11 @@ import typer
 from typer.testing import CliRunner
 
 import sim
-from ground.checkpoint import CheckpointError, LoadedPolicy, load_policy
-from ground.cli_train import register
-from ground.evaluate import METRICS, evaluate
-from ground.ppo_core import MASK_LOGIT
-from ground.train import train
+from ground.cli.train import register
+from ground.rl.checkpoint import CheckpointError, LoadedPolicy, load_policy
+from ground.rl.evaluate import METRICS, evaluate
+from ground.rl.ppo_core import MASK_LOGIT
+from ground.rl.train import train
 
 torch.set_num_threads(1)
 OVERRIDES = {"num_envs": 4, "rollout_steps": 16, "hidden": [16, 16], "ppo_epochs": 1, "num_minibatches": 2}

@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from flight import policy as fp
 from ground import export as ex
-from ground.nets import Actor, JointActor
+from ground.rl.nets import Actor, JointActor
 from interfaces import DEFAULT_SPEC, action_names
 from interfaces.baselines import random_actions
 
@@ -200,15 +200,15 @@ def test_centralised_bundle_is_one_joint_policy_refused_for_a_single_satellite(s
 # ------------------------------------------------------------------ end to end
 @pytest.fixture(scope="module")
 def trained_mappo(tmp_path_factory):
-    train = pytest.importorskip("ground.train")
+    train = pytest.importorskip("ground.rl.train")
     run = tmp_path_factory.mktemp("runs") / "mappo-cluster"
     train.train("mappo", "cluster", steps=64, seed=0, overrides=TINY, out=run, tensorboard=False)
     return run
 
 
 def test_end_to_end_train_export_and_flight_parity_on_10000_rollout_observations(trained_mappo, tmp_path):
-    from ground.checkpoint import load_policy
     from ground.cli import app
+    from ground.rl.checkpoint import load_policy
 
     out = tmp_path / "bundles" / "mappo"
     res = CliRunner().invoke(app, ["export", str(trained_mappo), "--out", str(out)])

@@ -177,7 +177,7 @@ def bundle(tmp_path_factory):
     """A one-satellite ONNX bundle exported from a small untrained actor (needs torch and ground.export)."""
     export = pytest.importorskip("ground.export")
     torch = pytest.importorskip("torch")
-    from ground.nets import Actor
+    from ground.rl.nets import Actor
 
     torch.manual_seed(0)
     actor = Actor(DEFAULT_SPEC.obs_dim, DEFAULT_SPEC.n_actions, hidden=(32, 32)).eval()

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from ground import ppo_core as core
-from ground.nets import Actor, Critic, JointActor, SharedActor
+from ground.rl import ppo_core as core
+from ground.rl.nets import Actor, Critic, JointActor, SharedActor
 
 torch.set_num_threads(1)
 

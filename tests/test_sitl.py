@@ -122,7 +122,7 @@ def test_bundle_mission_matches_in_process(tmp_path):
     import torch
 
     from ground.export import StaticPolicy, export_policy, rollout_observations
-    from ground.nets import Actor
+    from ground.rl.nets import Actor
     from interfaces import DEFAULT_SPEC
 
     torch.manual_seed(0)

@@ -8,11 +8,11 @@ import pytest
 import torch
 
 import sim
-from ground import ppo_core as core
-from ground.algos import REGISTRY, EnvDims, build
-from ground.algos.happo import update_factor
-from ground.config import ALGOS, parse_override, preset_names, resolve
-from ground.train import Trainer, make_run_config
+from ground.rl import ppo_core as core
+from ground.rl.algos import REGISTRY, EnvDims, build
+from ground.rl.algos.happo import update_factor
+from ground.rl.config import ALGOS, parse_override, preset_names, resolve
+from ground.rl.train import Trainer, make_run_config
 from sim.config import ConfigError
 
 torch.set_num_threads(1)

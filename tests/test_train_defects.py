@@ -17,9 +17,9 @@ import pytest
 import torch
 
 import sim
-from ground import ppo_core as core
-from ground.nets import MLP, JointActor
-from ground.train import Trainer, make_run_config
+from ground.rl import ppo_core as core
+from ground.rl.nets import MLP, JointActor
+from ground.rl.train import Trainer, make_run_config
 
 torch.set_num_threads(1)
 SMALL = {"num_envs": 3, "rollout_steps": 40, "ppo_epochs": 2, "num_minibatches": 4, "hidden": [16, 16]}

@@ -5,7 +5,7 @@ import torch
 from typer.testing import CliRunner
 
 from ground.cli import app
-from ground.device import resolve_device
+from ground.rl.device import resolve_device
 from sim.config import ConfigError
 
 

@@ -16,10 +16,10 @@ import torch
 import typer
 from typer.testing import CliRunner
 
-from ground import checkpoint as ckpt
-from ground.cli_train import register
-from ground.config import parse_override
-from ground.train import Trainer, load_trainer, make_run_config, resume, train
+from ground.cli.train import register
+from ground.rl import checkpoint as ckpt
+from ground.rl.config import parse_override
+from ground.rl.train import Trainer, load_trainer, make_run_config, resume, train
 
 torch.set_num_threads(1)
 SETS = ["num_envs=8", "rollout_steps=16", "hidden=[16,16]", "ppo_epochs=2", "num_minibatches=2", "checkpoint_every=1"]
@@ -116,7 +116,7 @@ def test_sigkill_mid_run_then_resume(tmp_path, scenario):
     cmd = [
         sys.executable,
         "-m",
-        "ground.train",
+        "ground.cli.train",
         "--algo",
         "mappo",
         "--scenario",
@@ -151,7 +151,7 @@ def test_sigkill_mid_run_then_resume(tmp_path, scenario):
     assert ckpt.load_policy(run).env_steps == killed_at * UPDATE_STEPS
     # resume in a fresh process, to the end
     done = subprocess.run(
-        [sys.executable, "-m", "ground.train", "--resume", str(run), "--no-progress", "--no-tensorboard"],
+        [sys.executable, "-m", "ground.cli.train", "--resume", str(run), "--no-progress", "--no-tensorboard"],
         capture_output=True,
         text=True,
         timeout=300,

@@ -47,9 +47,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ground import checkpoint as ckpt
 from ground.experiments.scheduler import EVAL_FILE, RunSpec, config_hash
 from ground.experiments.studies import Budget, Study
+from ground.rl import checkpoint as ckpt
 
 RUN_COLUMNS = ("env_steps", "wall_s", "episodes", "ep_return", "ep_return_recent", "ep_unique_captures",
                "ep_failure_rate", "ep_length", "entropy")

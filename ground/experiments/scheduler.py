@@ -1,8 +1,8 @@
 """Expand a study into runs and execute them as separate OS processes, at most ``jobs`` at once.
 
-Each run has its own run directory (the trainer's layout, :mod:`ground.checkpoint`) under
+Each run has its own run directory (the trainer's layout, :mod:`ground.rl.checkpoint`) under
 ``runs_root/<scenario>/<algo>-s<seed>-<hash>``; the hash covers the whole resolved
-:class:`ground.train.RunConfig` (scenario, hyperparameters, budget), so the same run asked
+:class:`ground.rl.train.RunConfig` (scenario, hyperparameters, budget), so the same run asked
 for by two studies (the single-satellite default) is trained once, and a changed budget
 never reuses a stale directory. The scheduler writes ``job.json`` there and starts
 ``python -m ground.experiments.worker RUN_DIR`` (output in ``worker.log``). Status of a run:
@@ -27,9 +27,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ground import checkpoint as ckpt
 from ground.experiments.studies import Budget, Condition, Study
 from ground.io import write_json_atomic
+from ground.rl import checkpoint as ckpt
 
 JOB_FILE = "job.json"
 EVAL_FILE = "eval_actions.json"
@@ -56,7 +56,7 @@ class RunSpec:
     algo: str
     seed: int
     run_dir: Path
-    run_config: dict  # ground.train.RunConfig as JSON
+    run_config: dict  # ground.rl.train.RunConfig as JSON
     evaluate: dict | None  # {"episodes": n, "seed": s} for action-frequency evaluation
 
     @property
@@ -83,7 +83,7 @@ def config_hash(run_config: dict) -> str:
 
 def expand(study: Study, budget: Budget, runs_root: str | Path) -> list[RunSpec]:
     """Every (condition, algorithm, seed) run of ``study`` under ``budget``."""
-    from ground.train import make_run_config
+    from ground.rl.train import make_run_config
 
     specs = []
     for cond in study.conditions:

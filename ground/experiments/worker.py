@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ground import checkpoint as ckpt
 from ground.experiments.scheduler import EVAL_FILE, JOB_FILE, LOCK_FILE
 from ground.io import pid_alive, write_json_atomic
+from ground.rl import checkpoint as ckpt
 
 
 def acquire_lock(run_dir: Path) -> bool:
@@ -49,7 +49,7 @@ def acquire_lock(run_dir: Path) -> bool:
 
 def train_run(run_dir: Path, run_config: dict, max_updates: int | None = None) -> bool:
     """Train (or resume) the run to its budget; returns True when it is finished."""
-    from ground.train import RunConfig, Trainer, load_trainer
+    from ground.rl.train import RunConfig, Trainer, load_trainer
 
     if (run_dir / ckpt.SUMMARY_FILE).exists():
         return True

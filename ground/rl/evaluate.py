@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ground.checkpoint import LoadedPolicy, load_policy
+from ground.rl.checkpoint import LoadedPolicy, load_policy
 from interfaces.baselines import greedy_actions, random_actions
 from sim import ScenarioConfig, VectorConstellation, get_scenario, validate_config
 from sim.config import GB_TO_BITS, ConfigError

@@ -4,7 +4,7 @@ Every algorithm uses these same feed-forward modules (paper-code defect 5: its I
 used a GRU while MAPPO/HAPPO used MLPs). Actor contract, relied on by the flight export:
 
 - :class:`Actor` ``forward(obs [B, obs_dim], action_mask [B, A] bool) -> logits [B, A]``,
-  masked-out logits set to :data:`ground.ppo_core.MASK_LOGIT` (finite).
+  masked-out logits set to :data:`ground.rl.ppo_core.MASK_LOGIT` (finite).
 - :class:`SharedActor` (MAPPO parameter sharing): one Actor on ``obs ++ one_hot(agent id)``;
   ``for_agent(i)`` returns a module with the id baked in and the same ``forward(obs, mask)``.
 - :class:`JointActor` (centralised PPO): ``forward(joint_obs [B, N*obs_dim],
@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import torch
 import torch.nn as nn
 
-from ground.ppo_core import apply_mask
+from ground.rl.ppo_core import apply_mask
 
 
 def layer_init(layer: nn.Linear, gain: float) -> nn.Linear:

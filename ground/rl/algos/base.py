@@ -13,8 +13,8 @@ from typing import ClassVar
 import torch
 import torch.nn as nn
 
-from ground import ppo_core as core
-from ground.config import TrainConfig
+from ground.rl import ppo_core as core
+from ground.rl.config import TrainConfig
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """``eomarl crosscheck``: our simulator against Basilisk / BSK-RL (physics agreement, policy transfer).
 
-Register on the main CLI with :func:`register`; ``python -m ground.cli_crosscheck ...`` runs
+Register on the main CLI with :func:`register`; ``python -m ground.cli.crosscheck ...`` runs
 the group alone (what ``make crosscheck`` does in the separate ``.venv-bsk``, which has no
 torch). The ``physics`` and ``transfer`` commands need ``bsk`` and ``bsk-rl``
 (``pip install 'eomarl[bsk]'``); ``report`` rebuilds the markdown/plot from the JSON without
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import typer
 
-from ground.cli_common import console, friendly
+from ground.cli.common import console, friendly
 
 crosscheck_app = typer.Typer(help="Cross-check the simulator against Basilisk / BSK-RL (needs eomarl[bsk]).",
                              no_args_is_help=True)

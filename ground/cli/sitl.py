@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from ground.cli_common import console
+from ground.cli.common import console
 from interfaces.errors import EomarlError
 
 

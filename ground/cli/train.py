@@ -1,6 +1,6 @@
 """``eomarl train`` and ``eomarl eval``: register them on the main CLI with :func:`register`.
 
-``python -m ground.train ...`` runs the train command alone (see :func:`main`).
+``python -m ground.cli.train ...`` runs the train command alone (see :func:`main`).
 Every :class:`interfaces.errors.EomarlError` (bad config, missing/corrupt/mismatched
 checkpoint) is printed as one red line and exits with status 2: never a traceback.
 """
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from ground.cli_common import console, friendly
+from ground.cli.common import console, friendly
 
 _friendly = friendly('the last checkpoint is intact; continue with --resume')
 
@@ -36,8 +36,8 @@ def train_command(
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="skip TensorBoard event files"),
 ) -> None:
     """Train a policy; writes config, metrics.csv, TensorBoard logs and checkpoints to the run directory."""
-    from ground import train as training
-    from ground.config import parse_override
+    from ground.rl import train as training
+    from ground.rl.config import parse_override
     from sim.config import ConfigError
 
     progress, tb = not no_progress, not no_tensorboard
@@ -77,7 +77,7 @@ def _num(x: float) -> str:
 def summary_table(result):
     from rich.table import Table
 
-    from ground.train import summary
+    from ground.rl.train import summary
 
     s = summary(result)
     last = s["last"]
@@ -120,7 +120,7 @@ def eval_command(
     json_out: Path = typer.Option(None, "--json", help="where to write the JSON results"),
 ) -> None:
     """Evaluate a run or a baseline: table of mean ± std per episode, and a JSON file."""
-    from ground.evaluate import BASELINES, evaluate, results_table, write_json
+    from ground.rl.evaluate import BASELINES, evaluate, results_table, write_json
     from sim.config import ConfigError
 
     if (run is None) == (policy is None):
@@ -156,7 +156,11 @@ def register(app: typer.Typer) -> None:
 
 
 def main() -> None:
-    """``python -m ground.train``: the train command on its own."""
+    """``python -m ground.cli.train``: the train command on its own."""
     app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
     app.command()(train_command)
     app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,16 +1,16 @@
 """PPO (Schulman et al. 2017) for one satellite: one actor and one critic on its observation.
 
 The single-satellite POMDP of the paper (Sec. II-A). Structure after CleanRL ``ppo.py``;
-the update loop is the shared one in :class:`ground.algos.base.OnPolicyAlgorithm`.
+the update loop is the shared one in :class:`ground.rl.algos.base.OnPolicyAlgorithm`.
 """
 
 from __future__ import annotations
 
 import torch
 
-from ground.algos.base import EnvDims, OnPolicyAlgorithm
-from ground.config import TrainConfig
-from ground.nets import Actor, Critic
+from ground.rl.algos.base import EnvDims, OnPolicyAlgorithm
+from ground.rl.config import TrainConfig
+from ground.rl.nets import Actor, Critic
 from sim.config import ConfigError
 
 

@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from sim.config import ConfigError
 
 ALGOS = ("ppo", "cppo", "ippo", "mappo", "happo")
-CONFIG_FILE = Path(__file__).parent / "configs" / "algorithms.toml"
+CONFIG_FILE = Path(__file__).resolve().parent.parent / "configs" / "algorithms.toml"
 
 
 class TrainConfig(BaseModel):
@@ -52,7 +52,7 @@ class TrainConfig(BaseModel):
     share_actor: bool = Field(True, description="MAPPO: one actor + agent-id one-hot for all satellites")
     torch_threads: int = Field(1, ge=1, description="torch intra-op threads (1 is fastest for small nets)")
     device: str = Field("cpu", pattern=r"^(cpu|auto|cuda(:\d+)?)$",
-                        description="torch device of networks and update: cpu | cuda[:N] | auto (ground.device)")
+                        description="torch device of networks and update: cpu | cuda[:N] | auto (ground.rl.device)")
     checkpoint_every: int = Field(10, ge=1, description="write checkpoints/last.pt every this many updates")
 
     @property

@@ -5,7 +5,7 @@ Run directory layout (``eomarl train --out runs/NAME``)::
     runs/NAME/
       config.json           resolved run config: algo, seed, scenario (name + full dict),
                             observation spec name/hash, every hyperparameter (TrainConfig)
-      metrics.csv           one row per update (see ground.train.METRIC_COLUMNS)
+      metrics.csv           one row per update (see ground.rl.train.METRIC_COLUMNS)
       tb/                   TensorBoard event files (same scalars, x axis = env steps)
       summary.json          final summary, written when training finishes
       checkpoints/last.pt   full training state, every `checkpoint_every` updates and at the end
@@ -209,7 +209,7 @@ class LoadedPolicy:
         generator: torch.Generator | None = None,
     ) -> np.ndarray:
         """Actions (B, N) int64: the most likely valid action, or a sample when not deterministic."""
-        from ground.ppo_core import sample
+        from ground.rl.ppo_core import sample
 
         logits = self.logits(obs, mask)
         actions = logits.argmax(-1) if deterministic else sample(logits, generator)
@@ -230,8 +230,8 @@ class LoadedPolicy:
 
 def build_algorithm(meta: dict):
     """Recreate the (untrained) algorithm module a checkpoint's weights belong to."""
-    from ground.algos import EnvDims, build
-    from ground.config import validate
+    from ground.rl.algos import EnvDims, build
+    from ground.rl.config import validate
 
     dims = EnvDims(n=int(meta["num_satellites"]), obs_dim=int(meta["obs_dim"]), n_actions=int(meta["n_actions"]))
     with torch.random.fork_rng():  # building initialises weights; leave the caller's RNG alone

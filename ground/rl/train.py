@@ -1,8 +1,8 @@
 """The training loop: collect a (T, B, N) rollout, update, log, checkpoint; resume bit for bit.
 
-``python -m ground.train --algo mappo --scenario cluster`` runs it without the ``eomarl``
+``python -m ground.cli.train --algo mappo --scenario cluster`` runs it without the ``eomarl``
 CLI (same options as ``eomarl train``). Python API: :func:`train`, :func:`resume`,
-:class:`Trainer`. Run-directory layout and checkpoint format: :mod:`ground.checkpoint`.
+:class:`Trainer`. Run-directory layout and checkpoint format: :mod:`ground.rl.checkpoint`.
 
 Rollouts (paper-code defects 1 and 6): the policy always acts on the observation the
 simulator returned for the current step (after an auto-reset, the new episode's first
@@ -23,12 +23,12 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict
 
-from ground import checkpoint as ckpt
-from ground import ppo_core as core
-from ground.algos import EnvDims, OnPolicyAlgorithm, build
-from ground.config import TrainConfig, resolve, validate
-from ground.device import resolve_device
-from ground.logger import RunLogger
+from ground.rl import checkpoint as ckpt
+from ground.rl import ppo_core as core
+from ground.rl.algos import EnvDims, OnPolicyAlgorithm, build
+from ground.rl.config import TrainConfig, resolve, validate
+from ground.rl.device import resolve_device
+from ground.rl.logger import RunLogger
 from sim import ScenarioConfig, VectorConstellation, get_scenario, validate_config
 from sim.config import GB_TO_BITS, ConfigError
 
@@ -532,9 +532,3 @@ class _ProgressBar:
 
     def stop(self) -> None:
         self.progress.stop()
-
-
-if __name__ == "__main__":
-    from ground.cli_train import main
-
-    main()

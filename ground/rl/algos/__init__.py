@@ -1,4 +1,4 @@
-"""The five trainers of the paper, each one short file over :mod:`ground.algos.base`.
+"""The five trainers of the paper, each one short file over :mod:`ground.rl.algos.base`.
 
 ==========  =====  ==================================================================
 name        kind   what differs
@@ -13,13 +13,13 @@ name        kind   what differs
 
 from __future__ import annotations
 
-from ground.algos.base import EnvDims, OnPolicyAlgorithm
-from ground.algos.cppo import CentralisedPPO
-from ground.algos.happo import HAPPO
-from ground.algos.ippo import IPPO
-from ground.algos.mappo import MAPPO
-from ground.algos.ppo import PPO
-from ground.config import ALGOS, TrainConfig
+from ground.rl.algos.base import EnvDims, OnPolicyAlgorithm
+from ground.rl.algos.cppo import CentralisedPPO
+from ground.rl.algos.happo import HAPPO
+from ground.rl.algos.ippo import IPPO
+from ground.rl.algos.mappo import MAPPO
+from ground.rl.algos.ppo import PPO
+from ground.rl.config import ALGOS, TrainConfig
 from sim.config import ConfigError
 
 REGISTRY: dict[str, type[OnPolicyAlgorithm]] = {

@@ -10,9 +10,9 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from ground.algos.base import EnvDims, OnPolicyAlgorithm
-from ground.config import TrainConfig
-from ground.nets import Actor, Critic
+from ground.rl.algos.base import EnvDims, OnPolicyAlgorithm
+from ground.rl.config import TrainConfig
+from ground.rl.nets import Actor, Critic
 
 
 class IPPO(OnPolicyAlgorithm):

@@ -1,6 +1,6 @@
 """The PPO machinery every algorithm shares: masked categorical, GAE, ValueNorm, buffer, losses.
 
-Each function is one formula with its source; the algorithm files (:mod:`ground.algos`)
+Each function is one formula with its source; the algorithm files (:mod:`ground.rl.algos`)
 combine them and show only what makes each algorithm different.
 
 Shapes: ``T`` rollout steps, ``B`` parallel envs, ``N`` satellites, ``A`` actions, ``V``

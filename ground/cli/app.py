@@ -9,7 +9,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from ground.cli_common import console
+from ground.cli.common import console
 from interfaces.errors import EomarlError
 
 app = typer.Typer(help="eomarl: autonomy for Earth-observation satellite constellations.", no_args_is_help=True,
@@ -95,8 +95,8 @@ def _register_optional() -> None:
     """Attach the command groups of other ground modules (training, export, SITL, ...)."""
     import importlib
 
-    for module in ("ground.cli_train", "ground.cli_export", "ground.cli_sitl", "ground.cli_experiment",
-                   "ground.cli_deploy", "ground.cli_crosscheck"):
+    for module in ("ground.cli.train", "ground.cli.export", "ground.cli.sitl", "ground.cli.experiment",
+                   "ground.cli.deploy", "ground.cli.crosscheck"):
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:

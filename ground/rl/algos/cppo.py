@@ -4,16 +4,16 @@ The constellation is treated as a single agent whose action is the tuple of N sa
 actions, factorised as pi(a | o) = prod_i pi_i(a_i | o): the PPO ratio is of the *joint*
 probability (log-probabilities summed over heads), the entropy is the sum of the heads'
 entropies, and one critic values the joint observation. Paper-code defect 3: every head is
-a registered submodule (:class:`ground.nets.JointActor`) and so is trained.
+a registered submodule (:class:`ground.rl.nets.JointActor`) and so is trained.
 """
 
 from __future__ import annotations
 
 import torch
 
-from ground.algos.base import EnvDims, OnPolicyAlgorithm
-from ground.config import TrainConfig
-from ground.nets import Critic, JointActor
+from ground.rl.algos.base import EnvDims, OnPolicyAlgorithm
+from ground.rl.config import TrainConfig
+from ground.rl.nets import Critic, JointActor
 
 
 class CentralisedPPO(OnPolicyAlgorithm):

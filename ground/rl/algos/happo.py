@@ -15,10 +15,10 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from ground import ppo_core as core
-from ground.algos.base import EnvDims, OnPolicyAlgorithm, _append
-from ground.config import TrainConfig
-from ground.nets import Actor, Critic
+from ground.rl import ppo_core as core
+from ground.rl.algos.base import EnvDims, OnPolicyAlgorithm, _append
+from ground.rl.config import TrainConfig
+from ground.rl.nets import Actor, Critic
 
 
 def update_factor(factor: torch.Tensor, new_logp: torch.Tensor, old_logp: torch.Tensor) -> torch.Tensor:

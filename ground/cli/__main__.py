@@ -1,0 +1,5 @@
+"""``python -m ground.cli``: the ``eomarl`` command line."""
+
+from ground.cli.app import main
+
+main()

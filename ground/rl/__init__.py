@@ -1,0 +1,16 @@
+"""Reinforcement learning on the ground: PPO and its multi-agent variants, checkpoints, evaluation.
+
+======================  ===============================================================
+module                  role
+======================  ===============================================================
+``ppo_core``            masked categorical, GAE, ValueNorm, rollout buffer, PPO losses
+``nets``                Actor / SharedActor / JointActor / Critic MLPs
+``algos/``              one short file per algorithm over ``algos/base.py``
+``config``              TrainConfig; defaults and presets in ``ground/configs/algorithms.toml``
+``train``               rollout + update loop, logging, checkpoints, ``--resume``
+``checkpoint``          run-directory layout, checkpoint format, ``load_policy`` contract
+``evaluate``            seeded evaluation of runs and baselines
+``logger``              CSV / TensorBoard metrics of a run
+``device``              torch device selection (cpu, cuda, auto)
+======================  ===============================================================
+"""
