@@ -15,14 +15,20 @@ Run directory layout (``eomarl train --out runs/NAME``)::
 Both checkpoint files are written atomically (temporary file in the same folder, fsync,
 ``os.replace``): a crash leaves either the previous or the new file, never a torn one.
 
-Checkpoint file (``torch.save`` of a dict; loadable with ``weights_only=True``)::
+Checkpoint file (``torch.save`` of a dict of tensors, numbers, strings, lists and dicts only;
+read with ``torch.load(weights_only=True)``, so loading one never executes code from it)::
 
-    format   "eomarl-ground-checkpoint"     version  1
+    format   "eomarl-ground-checkpoint"     version  2
     meta     algo, scenario, scenario_config, obs_spec_name, obs_spec_hash, num_satellites,
              obs_dim, n_actions, env_steps, update, centralised, seed, train_config
     model    state_dict of the algorithm module (actors, critics, ValueNorm)
-    train    (last.pt only) optimiser states, RNG state, pickled simulator state, current
-             observations, counters: everything ``--resume`` needs to continue bit for bit
+    train    (last.pt only) optimiser states, torch RNG state, the simulator state as plain data
+             (:mod:`ground.rl.state_tree`: JSON + raw numeric arrays, numpy bit-generator
+             states as integers), current observations, counters: everything ``--resume``
+             needs to continue bit for bit
+
+Version 1 stored the simulator state as a pickle; such files are refused with
+:class:`CheckpointVersionError` and never unpickled.
 
 Policy contract (:func:`load_policy` -> :class:`LoadedPolicy`):
 
@@ -39,7 +45,6 @@ from __future__ import annotations
 
 import json
 import os
-import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,7 +56,7 @@ import torch.nn as nn
 from interfaces.errors import EomarlError
 
 FORMAT = "eomarl-ground-checkpoint"
-VERSION = 1
+VERSION = 2
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.csv"
 TB_DIR = "tb"
@@ -63,6 +68,10 @@ BEST = "best.pt"
 
 class CheckpointError(EomarlError, ValueError):
     """A checkpoint or run directory is missing, unreadable, or does not match what is asked of it."""
+
+
+class CheckpointVersionError(CheckpointError):
+    """The checkpoint's format version is not one this code reads (version 1 held a pickle)."""
 
 
 # ------------------------------------------------------------------------ files
@@ -124,8 +133,11 @@ def read_checkpoint(path: str | Path) -> dict:
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not an eomarl ground checkpoint (expected format {FORMAT!r})")
     if ckpt.get("version") != VERSION:
-        raise CheckpointError(
-            f"checkpoint {path} has format version {ckpt.get('version')!r}; this code reads version {VERSION}"
+        why = (" (version 1 stored the simulator state as a pickle, which is never loaded: "
+               "retrain, or export from a run of this release)") if ckpt.get("version") == 1 else ""
+        raise CheckpointVersionError(
+            f"checkpoint {path} has format version {ckpt.get('version')!r}, which is unsupported; "
+            f"this code reads version {VERSION}{why}"
         )
     for key in ("meta", "model"):
         if not isinstance(ckpt.get(key), dict):
@@ -157,16 +169,6 @@ def read_run_config(run_dir: str | Path) -> dict:
         raise CheckpointError(f"{run_dir} is not a run directory: {CONFIG_FILE} not found") from None
     except json.JSONDecodeError as exc:
         raise CheckpointError(f"{path} is not valid JSON: {exc}") from None
-
-
-def pack_object(obj: Any) -> torch.Tensor:
-    """A picklable object as a uint8 tensor (keeps the checkpoint loadable with weights_only)."""
-    return torch.frombuffer(bytearray(pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)), dtype=torch.uint8)
-
-
-def unpack_object(blob: torch.Tensor) -> Any:
-    """Inverse of :func:`pack_object`. Only for checkpoints this project wrote (it unpickles)."""
-    return pickle.loads(blob.numpy().tobytes())
 
 
 # ------------------------------------------------------------------------ policy

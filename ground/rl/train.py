@@ -25,6 +25,7 @@ from pydantic import BaseModel, ConfigDict
 
 from ground.rl import checkpoint as ckpt
 from ground.rl import ppo_core as core
+from ground.rl import state_tree
 from ground.rl.algos import EnvDims, OnPolicyAlgorithm, build
 from ground.rl.config import TrainConfig, resolve, validate
 from ground.rl.device import resolve_device
@@ -33,6 +34,9 @@ from sim import ScenarioConfig, VectorConstellation, get_scenario, validate_conf
 from sim.config import GB_TO_BITS, ConfigError
 
 RECENT_EPISODES = 32
+ENV_STATE_REBUILT = ("config", "spec")
+"""Simulator attributes rebuilt from the run config on resume rather than stored (the checkpoint's
+metadata pins the scenario and observation spec hash they must match)."""
 """Episodes in the rolling window behind ``ep_return_recent`` and ``best.pt``."""
 BEST_MIN_EPISODES = 8
 
@@ -332,7 +336,7 @@ class Trainer:
             out["train"] = {
                 "optimizers": [learner.optimizer.state_dict() for learner in self.algo.learners()],
                 "generator": self.generator.get_state(),
-                "env": ckpt.pack_object(self.env),
+                "env": state_tree.capture(self.env, skip=ENV_STATE_REBUILT),
                 "obs": torch.from_numpy(self.obs.copy()),
                 "mask": torch.from_numpy(self.mask.copy()),
                 "update": self.update,
@@ -377,7 +381,7 @@ class Trainer:
             for learner, opt_state in zip(learners, train["optimizers"], strict=True):
                 learner.optimizer.load_state_dict(opt_state)
             self.generator.set_state(train["generator"])
-            self.env = ckpt.unpack_object(train["env"])
+            state_tree.restore(self.env, train["env"])
             self.obs, self.mask = train["obs"].numpy().copy(), train["mask"].numpy().copy()
             self.update, self.env_steps = int(train["update"]), int(train["env_steps"])
             self.episodes, self.wall_s = int(train["episodes"]), float(train["wall_s"])
@@ -385,9 +389,12 @@ class Trainer:
             self.recent = deque((Episode(*e) for e in train["recent"]), maxlen=RECENT_EPISODES)
         except ckpt.CheckpointError:
             raise
+        except state_tree.StateTreeError as exc:
+            raise ckpt.CheckpointError(f"checkpoint in {path} holds a simulator state that does not match the run: "
+                                       f"{exc}") from None
         except Exception as exc:
             raise ckpt.CheckpointError(f"checkpoint in {path} is inconsistent: {type(exc).__name__}: {exc}") from None
-        if not isinstance(self.env, VectorConstellation) or self.env.num_envs != self.cfg.num_envs:
+        if self.env.num_envs != self.cfg.num_envs:
             raise ckpt.CheckpointError(f"checkpoint in {path} holds a simulator state that does not match the run")
 
 
