@@ -34,8 +34,12 @@ def train_command(
     force: bool = typer.Option(False, "--force", help="overwrite an existing run in --out"),
     no_progress: bool = typer.Option(False, "--no-progress", help="no progress bar"),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="skip TensorBoard event files"),
+    baseline_episodes: int = typer.Option(
+        4, "--baseline-episodes", min=0,
+        help="random/greedy episodes measured for the learning curve's reference lines (0: no lines)"),
 ) -> None:
-    """Train a policy; writes config, metrics.csv, TensorBoard logs and checkpoints to the run directory."""
+    """Train a policy; writes config, metrics.csv, TensorBoard logs, checkpoints and learning_curve.png
+    to the run directory."""
     from ground.rl import train as training
     from ground.rl.config import parse_override
     from sim.config import ConfigError
@@ -68,6 +72,10 @@ def train_command(
             force=force,
         )
     console.print(summary_table(result))
+    if result.run_dir is not None and (result.run_dir / "metrics.csv").exists():
+        from ground.viz.learning_curve import write_learning_curve
+
+        console.print(f"wrote {write_learning_curve(result.run_dir, baseline_episodes)}")
 
 
 def _num(x: float) -> str:
@@ -85,7 +93,8 @@ def summary_table(result):
     table.add_column("metric")
     table.add_column("value", justify="right")
     rows = [
-        ("env steps", f"{s['env_steps']:,}"),
+        ("env steps", f"{s['env_steps']:,}" + (f" (requested {s['requested_env_steps']:,}: whole updates)"
+                                              if s["budget_rounding"] else "")),
         ("updates", str(s["updates"])),
         ("wall time", f"{s['wall_s']:.1f} s"),
         ("steps/s", f"{s['steps_per_s']:.0f}"),

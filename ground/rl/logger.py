@@ -1,4 +1,9 @@
-"""Per-update metrics to ``metrics.csv`` and TensorBoard (same names, x axis = env steps)."""
+"""Per-update metrics to ``metrics.csv`` and TensorBoard (same names, x axis = env steps).
+
+TensorBoard also gets the run's hyperparameters (the HPARAMS tab: algorithm, scenario, seed and
+every :class:`ground.rl.config.TrainConfig` field, against the metrics in :data:`HPARAM_METRICS`)
+and, where the trainer measured them, per-satellite scalars ``satellite/<i>/<stat>``.
+"""
 
 from __future__ import annotations
 
@@ -48,7 +53,22 @@ _TB_GROUP = {
 }
 
 
+HPARAM_METRICS = ("episode/return_recent", "episode/failure_rate", "episode/unique_captures")
+"""Scalar tags the HPARAMS tab shows against the hyperparameters."""
+
+
+def hparams_of(run) -> dict[str, float | int | str | bool]:
+    """Flat hyperparameters of a :class:`ground.rl.train.RunConfig` (lists and None as text)."""
+    out: dict[str, float | int | str | bool] = {"algo": run.algo, "scenario": run.scenario, "seed": run.seed,
+                                                "preset": run.preset or "", "num_satellites": run.num_satellites}
+    for key, value in run.train.model_dump(mode="json").items():
+        out[key] = value if isinstance(value, (bool, int, float, str)) else str(value)
+    return out
+
+
 def _tb_name(key: str) -> str:
+    if key.startswith("satellite/"):
+        return key
     for prefix, group in _TB_GROUP.items():
         if key.startswith(prefix):
             return group + key.removeprefix("ep_")
@@ -64,6 +84,7 @@ class RunLogger:
         resume_update: int | None = None,
         resume_env_steps: int = 0,
         tensorboard: bool = True,
+        hparams: dict | None = None,
     ) -> None:
         self.csv_path = Path(run_dir) / "metrics.csv"
         if resume_update is not None and self.csv_path.exists():
@@ -80,6 +101,17 @@ class RunLogger:
 
             purge = resume_env_steps + 1 if resume_update is not None else None
             self._tb = SummaryWriter(log_dir=str(Path(run_dir) / "tb"), purge_step=purge)
+            if hparams:
+                self._write_hparams(hparams)
+
+    def _write_hparams(self, hparams: dict) -> None:
+        """The HPARAMS-tab session of this run, in the run's own event file (no sub-run)."""
+        from torch.utils.tensorboard.summary import hparams as hparams_summary
+
+        exp, ssi, sei = hparams_summary(hparams, {m: 0.0 for m in HPARAM_METRICS})
+        writer = self._tb._get_file_writer()
+        for proto in (exp, ssi, sei):
+            writer.add_summary(proto)
 
     def _truncate(self, last_update: int) -> None:
         with open(self.csv_path, newline="") as f:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -25,11 +26,11 @@ from pydantic import BaseModel, ConfigDict
 
 from ground.rl import checkpoint as ckpt
 from ground.rl import ppo_core as core
-from ground.rl import state_tree
+from ground.rl import provenance, state_tree
 from ground.rl.algos import EnvDims, OnPolicyAlgorithm, build
 from ground.rl.config import TrainConfig, resolve, validate
 from ground.rl.device import resolve_device
-from ground.rl.logger import RunLogger
+from ground.rl.logger import RunLogger, hparams_of
 from sim import ScenarioConfig, VectorConstellation, get_scenario, validate_config
 from sim.config import GB_TO_BITS, ConfigError
 
@@ -39,6 +40,11 @@ ENV_STATE_REBUILT = ("config", "spec")
 metadata pins the scenario and observation spec hash they must match)."""
 """Episodes in the rolling window behind ``ep_return_recent`` and ``best.pt``."""
 BEST_MIN_EPISODES = 8
+SAT_STATS = ("return", "captures", "failures")
+"""Per-satellite episode statistics sent to TensorBoard as ``satellite/<i>/<name>``: capture reward
+plus the failure penalty of that satellite, successful captures, failures."""
+PLAIN_PROGRESS_EVERY_S = 10.0
+"""Without a terminal, one progress line at most this often (and at the first and last update)."""
 
 
 class RunConfig(BaseModel):
@@ -160,6 +166,9 @@ class Trainer:
             device=self.device,
         )
         self.logger: RunLogger | None = None
+        # per-satellite running sums of the current episode of every env: return, captures, failures
+        self.sat_running = np.zeros((len(SAT_STATS), self.cfg.num_envs, self.dims.n))
+        self._sat_finished: list[np.ndarray] = []  # (len(SAT_STATS), N) per episode finished this update
 
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
@@ -182,6 +191,7 @@ class Trainer:
             if truncated.any():  # time limit: bootstrap from the pre-reset observation
                 final = self._tensor(info["final_obs"][truncated])
                 final_values[t, self._tensor(truncated)] = algo.values(final, final.reshape(final.shape[0], -1))
+            self._track_satellites(info)
             for e in np.nonzero(info["episode_done"])[0]:
                 ep = info["episode"]
                 finished.append(
@@ -200,6 +210,27 @@ class Trainer:
         buf.next_values[-1] = algo.values(last, last.reshape(b, -1))
         buf.next_values[buf.truncated] = final_values[buf.truncated]
         return buf, finished
+
+    def _track_satellites(self, info: dict) -> None:
+        """Add one step to the per-satellite episode sums; move finished episodes' sums out."""
+        failed = info["sat_failed"]
+        acc = self.sat_running
+        acc[0] += info["sat_capture_reward"] + self.env.config.failure_penalty * failed
+        acc[1] += info["captured"]
+        acc[2] += failed
+        done = np.nonzero(info["episode_done"])[0]
+        if done.size:
+            self._sat_finished.extend(np.moveaxis(acc[:, done], 1, 0))
+            acc[:, done] = 0.0
+
+    def _satellite_row(self) -> dict:
+        """Per-satellite means over the episodes finished this update (TensorBoard ``satellite/<i>/...``)."""
+        if not self._sat_finished:
+            return {}
+        mean = np.mean(self._sat_finished, axis=0)  # (len(SAT_STATS), N)
+        self._sat_finished = []
+        return {f"satellite/{i}/{name}": float(mean[s, i])
+                for s, name in enumerate(SAT_STATS) for i in range(self.dims.n)}
 
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
         """A simulator array as a tensor on the training device (no copy on the CPU)."""
@@ -242,6 +273,7 @@ class Trainer:
             "ep_length": _mean([e.length for e in finished]),
             "lr": lr,
             **stats,
+            **self._satellite_row(),
         }
         if self.run_dir is not None:
             if self.logger is None:
@@ -250,6 +282,7 @@ class Trainer:
                     resume_update=(self.update - 1) or None,
                     resume_env_steps=self.env_steps - self.cfg.batch_env_steps,
                     tensorboard=self.tensorboard,
+                    hparams=hparams_of(self.run) if self.update == 1 else None,
                 )
             self.logger.log(row)  # before the checkpoint: a resume drops rows newer than it
             if len(self.recent) >= BEST_MIN_EPISODES and self.recent_return > self.best_return:
@@ -275,7 +308,7 @@ class Trainer:
         """
         target = self.num_updates if max_updates is None else min(self.num_updates, self.update + max_updates)
         row: dict = {}
-        bar = _ProgressBar(self) if self.show_progress else None
+        bar = make_progress(self) if self.show_progress and self.update < target else None
         deadline = math.inf if time_limit_s is None else time.perf_counter() + time_limit_s
         try:
             while self.update < target and time.perf_counter() < deadline:
@@ -299,7 +332,8 @@ class Trainer:
             self.algo,
         )
         if self.run_dir is not None and self.done:
-            ckpt.atomic_write_text(self.run_dir / ckpt.SUMMARY_FILE, json.dumps(_json_safe(summary(result)), indent=2))
+            record = {**summary(result), provenance.PROVENANCE_KEY: provenance.collect()}
+            ckpt.atomic_write_text(self.run_dir / ckpt.SUMMARY_FILE, json.dumps(_json_safe(record), indent=2))
         return result
 
     # ------------------------------------------------------------------ checkpoints
@@ -345,6 +379,7 @@ class Trainer:
                 "wall_s": self.wall_s,
                 "best_return": self.best_return,
                 "recent": [e.as_list() for e in self.recent],
+                "sat_running": torch.from_numpy(self.sat_running.copy()),
             }
         return out
 
@@ -387,6 +422,8 @@ class Trainer:
             self.episodes, self.wall_s = int(train["episodes"]), float(train["wall_s"])
             self.best_return = float(train["best_return"])
             self.recent = deque((Episode(*e) for e in train["recent"]), maxlen=RECENT_EPISODES)
+            if "sat_running" in train:  # checkpoints written before per-satellite tracking start at zero
+                self.sat_running = train["sat_running"].numpy().copy().reshape(self.sat_running.shape)
         except ckpt.CheckpointError:
             raise
         except state_tree.StateTreeError as exc:
@@ -444,8 +481,16 @@ def train(
                     f.unlink()
     trainer = Trainer(run, run_dir, progress=progress, tensorboard=tensorboard)
     run_dir.mkdir(parents=True, exist_ok=True)
-    ckpt.atomic_write_text(run_dir / ckpt.CONFIG_FILE, json.dumps(run.model_dump(mode="json"), indent=2))
+    write_run_config(run_dir, run)
     return trainer.fit()
+
+
+def write_run_config(run_dir: Path, run: RunConfig) -> Path:
+    """``config.json``: the run's :class:`RunConfig` plus the provenance of the session that started it."""
+    path = Path(run_dir) / ckpt.CONFIG_FILE
+    data = {**run.model_dump(mode="json"), provenance.PROVENANCE_KEY: provenance.collect()}
+    ckpt.atomic_write_text(path, json.dumps(data, indent=2))
+    return path
 
 
 def load_trainer(
@@ -457,6 +502,7 @@ def load_trainer(
     if device is not None:
         resolve_device(device)  # a clear error before anything is read
     data = ckpt.read_run_config(run_dir)
+    data.pop(provenance.PROVENANCE_KEY, None)  # what produced the run, not what defines it
     try:
         if steps is not None:
             data["train"] = {**data.get("train", {}), "total_env_steps": steps}
@@ -492,9 +538,22 @@ def _json_safe(value):
     return value
 
 
+def budget_rounding(cfg: TrainConfig) -> str | None:
+    """A sentence when ``total_env_steps`` is not a whole number of updates (None when it is)."""
+    actual = cfg.num_updates * cfg.batch_env_steps
+    if actual == cfg.total_env_steps:
+        return None
+    return (f"{cfg.total_env_steps:,} env steps requested: training runs whole updates of "
+            f"{cfg.rollout_steps} steps x {cfg.num_envs} envs = {cfg.batch_env_steps:,}, so "
+            f"{cfg.num_updates} updates = {actual:,} env steps")
+
+
 def summary(result: TrainResult) -> dict:
     row = result.last_row
+    cfg = result.algo.cfg
     return {
+        "requested_env_steps": cfg.total_env_steps,
+        "budget_rounding": budget_rounding(cfg),
         "env_steps": result.env_steps,
         "updates": result.updates,
         "wall_s": round(result.wall_s, 2),
@@ -503,6 +562,52 @@ def summary(result: TrainResult) -> dict:
         "best_return": result.best_return,
         "last": {k: v for k, v in row.items() if not (isinstance(v, float) and math.isnan(v))},
     }
+
+
+def make_progress(trainer: Trainer, stream=None):
+    """A rich progress bar on a terminal, periodic plain lines otherwise (output piped to a file)."""
+    stream = sys.stdout if stream is None else stream
+    note = budget_rounding(trainer.cfg)
+    if note is not None:
+        print(f"note: {note}", file=stream, flush=True)
+    if getattr(stream, "isatty", lambda: False)():
+        return _ProgressBar(trainer)
+    return PlainProgress(trainer, stream)
+
+
+def _fail_rate(trainer: Trainer) -> float:
+    fails = [float(e.failed) for e in trainer.recent]
+    return _mean(fails) if fails else 0.0
+
+
+class PlainProgress:
+    """One flushed line per :data:`PLAIN_PROGRESS_EVERY_S` seconds: readable in a log file or a pipe."""
+
+    def __init__(self, trainer: Trainer, stream, every_s: float = PLAIN_PROGRESS_EVERY_S) -> None:
+        self.trainer, self.stream, self.every_s = trainer, stream, every_s
+        self.total = trainer.num_updates * trainer.cfg.batch_env_steps
+        self.start = time.perf_counter()
+        self.last_print = -math.inf
+
+    def advance(self, row: dict) -> None:
+        now = time.perf_counter()
+        last = self.trainer.done
+        if not last and now - self.last_print < self.every_s and self.last_print != -math.inf:
+            return
+        self.last_print = now
+        steps = row["env_steps"]
+        frac = steps / self.total if self.total else 1.0
+        sps = row["steps_per_s"]
+        eta = (self.total - steps) / sps if sps > 0 else float("nan")
+        ret = row["ep_return_recent"]
+        print(f"{self.trainer.run.algo} {self.trainer.run.scenario}: update {row['update']}/"
+              f"{self.trainer.num_updates}  {steps:,}/{self.total:,} env steps ({frac:.0%})  {sps:.0f} steps/s  "
+              f"return {ret:.2f}  failures {_fail_rate(self.trainer):.1%}  "
+              f"elapsed {now - self.start:.0f} s  eta {eta:.0f} s",
+              file=self.stream, flush=True)
+
+    def stop(self) -> None:
+        pass
 
 
 class _ProgressBar:
@@ -528,13 +633,12 @@ class _ProgressBar:
         self.progress.start()
 
     def advance(self, row: dict) -> None:
-        fails = [float(e.failed) for e in self.trainer.recent]
         self.progress.update(
             self.task,
             completed=row["env_steps"],
             sps=row["steps_per_s"],
             ret=row["ep_return_recent"],
-            fail=_mean(fails) if fails else 0.0,
+            fail=_fail_rate(self.trainer),
         )
 
     def stop(self) -> None:
