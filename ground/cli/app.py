@@ -96,7 +96,7 @@ def _register_optional() -> None:
     import importlib
 
     for module in ("ground.cli.train", "ground.cli.export", "ground.cli.sitl", "ground.cli.experiment",
-                   "ground.cli.deploy", "ground.cli.crosscheck"):
+                   "ground.cli.deploy", "ground.cli.crosscheck", "ground.cli.bound"):
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:

@@ -1,0 +1,96 @@
+"""Per-episode optimality bound and offline plan: build, solve, replay, summarise.
+
+Episode i of ``bound_episodes(scenario, E, seed)`` is env i's first episode of
+``VectorConstellation(scenario, num_envs=E, seed=seed)``, the same episodes ``eomarl eval``
+plays with ``--episodes E --num-envs E --seed S``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ground.planning.errors import PlanningError
+from ground.planning.instance import build_instance
+from ground.planning.replay import replay_schedules
+from ground.planning.solve import solve_instance
+from sim.config import ScenarioConfig
+from sim.core import VectorConstellation
+from sim.scenarios import get_scenario
+
+SIZE_BUDGET_EDGES_PER_S = 20_000
+"""Edges the solver handles per second of time limit before the model counts as too large."""
+
+
+def bound_episodes(scenario: ScenarioConfig | str, episodes: int, seed: int = 0, time_limit_s: float = 60.0,
+                   workers: int = 1, progress: Callable[[int], None] | None = None) -> dict:
+    """Bound, plan and replay ``episodes`` episodes; a JSON-serialisable result dict."""
+    if episodes < 1:
+        raise PlanningError(f"episodes must be >= 1, got {episodes}")
+    if not time_limit_s > 0:
+        raise PlanningError(f"time limit must be > 0 s, got {time_limit_s}")
+    if workers < 1:
+        raise PlanningError(f"workers must be >= 1, got {workers}")
+    cfg = get_scenario(scenario)
+    env = VectorConstellation(cfg, num_envs=episodes, seed=seed, autoreset=False)
+    rows, plans = [], []
+    for e in range(episodes):
+        inst = build_instance(env, e)
+        notes = list(inst.notes)
+        if inst.num_edges > SIZE_BUDGET_EDGES_PER_S * time_limit_s:
+            notes.append(f"model large for the time limit ({inst.num_edges} edges > "
+                         f"{SIZE_BUDGET_EDGES_PER_S * time_limit_s:.0f}): fewer bound iterations, a looser bound")
+        sch = solve_instance(inst, time_limit_s, workers=workers, seed=seed)
+        notes += list(sch.notes)
+        plans.append([[(tgt, float(inst.win_close_s[w])) for w, tgt, _ in sat] for sat in sch.images])
+        rows.append({"episode": e, "windows": inst.num_windows, "nodes": inst.num_nodes, "edges": inst.num_edges,
+                     "model_return": sch.model_return, "bound": sch.bound, "gap": sch.gap,
+                     "images": sum(len(s) for s in sch.images), "iterations": sch.iterations,
+                     "solve_s": sch.solve_s, "master": sch.master_status, "notes": notes})
+        if progress is not None:
+            progress(1)
+    for row, sim in zip(rows, replay_schedules(cfg, seed, plans), strict=True):
+        row["sim_return"] = sim["return"]
+        row["sim_unique_captures"] = sim["unique_captures"]
+        row["followed"] = sim["followed"]
+        row["fillers"] = sim["fillers"]
+        row["failures"] = sim["failures"]
+    bounds = np.array([r["bound"] for r in rows])
+    return {"scenario": cfg.name, "episodes": episodes, "seed": seed, "time_limit_s": time_limit_s,
+            "workers": workers, "per_episode": rows,
+            "mean": {key: float(np.mean([r[key] for r in rows]))
+                     for key in ("model_return", "bound", "gap", "sim_return", "solve_s")},
+            "bound": bounds.tolist()}
+
+
+def percent_of_bound(returns, bounds) -> float:
+    """100 x mean return / mean bound over matching episodes (the eval and study tables' "% of bound")."""
+    r, b = np.asarray(returns, dtype=float), np.asarray(bounds, dtype=float)
+    if r.shape != b.shape or r.size == 0:
+        raise PlanningError(f"returns and bounds must be non-empty and match, got {r.shape} and {b.shape}")
+    if not np.isfinite(b).all() or (b < 0).any():
+        raise PlanningError("bounds must be finite and >= 0")
+    total = float(b.sum())
+    return float("nan") if total == 0 else 100.0 * float(r.sum()) / total
+
+
+def load_bounds(path: str | Path, scenario: str, episodes: int, seed: int) -> list[float]:
+    """Per-episode bounds from a ``eomarl bound --json`` file, checked against the episodes they must match."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise PlanningError(f"bound file not found: {path}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise PlanningError(f"bound file {path} is not JSON: {exc}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("bound"), list):
+        raise PlanningError(f"bound file {path} has no 'bound' list (write it with eomarl bound --json)")
+    for key, want in (("scenario", scenario), ("seed", seed)):
+        if data.get(key) != want:
+            raise PlanningError(f"bound file {path} is for {key} {data.get(key)!r}, not {want!r}")
+    if len(data["bound"]) < episodes:
+        raise PlanningError(f"bound file {path} covers {len(data['bound'])} episodes, need {episodes}")
+    return [float(x) for x in data["bound"][:episodes]]

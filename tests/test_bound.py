@@ -1,0 +1,142 @@
+"""Offline planner and bound: a hand-made 3-target episode with a brute-forced optimum, replay, errors."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from ground.planning.bound import bound_episodes, load_bounds, percent_of_bound
+from ground.planning.errors import PlanningError
+from ground.planning.instance import build_instance
+from ground.planning.replay import replay_schedules
+from ground.planning.solve import solve_instance
+from interfaces.actions import Action
+from sim.config import ScenarioConfig
+from sim.core import VectorConstellation
+
+CFG = ScenarioConfig(name="handmade", num_targets=3, episode_duration_s=900.0)
+PRIORITY = np.array([0.9, 0.8, 0.5])
+
+
+class HandMade(VectorConstellation):
+    """Three targets beside the ground track: two a few seconds apart on either side, one later."""
+
+    def _draw_episode(self, rng):
+        d = super()._draw_episode(rng)
+        lat, lon = [], []
+        for t, dlat in ((300.0, 2.0), (306.0, -2.0), (500.0, 0.5)):
+            geo = self._geometry_at(np.array([t]))
+            x, y, z = geo.r_hat[:, 0, 0]
+            lat.append(np.arcsin(z) + np.deg2rad(dlat))
+            lon.append(np.arctan2(y, x) - geo.theta[0, 0])
+        d["z"], d["lon"], d["priority"] = np.sin(lat), np.array(lon), PRIORITY.copy()
+        return d
+
+
+def _brute_force(env: VectorConstellation) -> float:
+    """Best return over every capture-only action sequence in the simulator (charge when nothing is listed)."""
+    charge = Action.CHARGE.index(env.k)
+    best = -np.inf
+
+    def rec(e, acc):
+        nonlocal best
+        listed = np.flatnonzero(e.up_tgt[0, 0] >= 0)
+        choices = listed if listed.size else [charge]
+        for a in choices:
+            f = copy.deepcopy(e)
+            _, r, term, trunc, _ = f.step(np.array([[a]]))
+            if term[0] or trunc[0]:
+                best = max(best, acc + float(r[0]))
+            else:
+                rec(f, acc + float(r[0]))
+
+    rec(env, 0.0)
+    return best
+
+
+@pytest.fixture(scope="module")
+def handmade():
+    env = HandMade(CFG, num_envs=1, seed=3, autoreset=False)
+    inst = build_instance(env, 0)
+    return env, inst, solve_instance(inst, time_limit_s=5.0)
+
+
+def test_handmade_episode_has_all_three_targets(handmade):
+    _, inst, _ = handmade
+    assert sorted(set(inst.win_target.tolist())) == [0, 1, 2]
+
+
+def test_solver_finds_the_brute_force_optimum(handmade):
+    env, inst, sch = handmade
+    optimum = _brute_force(HandMade(CFG, num_envs=1, seed=3, autoreset=False))
+    assert optimum > 0
+    assert sch.model_return == pytest.approx(optimum, abs=1e-9)
+    assert sch.bound >= optimum - 1e-9
+    assert sch.gap == pytest.approx(0.0, abs=1e-3)
+
+
+def test_replayed_plan_reproduces_the_model_return(handmade):
+    _, inst, sch = handmade
+    plan = [[[(tgt, float(inst.win_close_s[w])) for w, tgt, _ in sat] for sat in sch.images]]
+    sim = replay_schedules(CFG, 3, plan, env=HandMade(CFG, num_envs=1, seed=3, autoreset=False))[0]
+    assert sim["followed"] == sim["planned"] == sum(len(s) for s in sch.images)
+    assert sim["return"] == pytest.approx(sch.model_return, abs=1e-9)
+
+
+def test_bound_episodes_on_a_preset_is_consistent(tmp_path):
+    cfg = ScenarioConfig(name="small", num_targets=300, episode_duration_s=1500.0)
+    res = bound_episodes(cfg, episodes=2, seed=1, time_limit_s=2.0)
+    assert len(res["per_episode"]) == 2
+    for row in res["per_episode"]:
+        assert row["bound"] >= row["model_return"] - 1e-9
+        assert row["sim_return"] > 0
+        assert 0.0 <= row["gap"] <= 1.0
+    path = tmp_path / "b.json"
+    path.write_text(json.dumps(res))
+    assert load_bounds(path, "small", 2, 1) == res["bound"]
+    with pytest.raises(PlanningError, match="seed"):
+        load_bounds(path, "small", 2, 2)
+    with pytest.raises(PlanningError, match="covers"):
+        load_bounds(path, "small", 3, 1)
+
+
+def test_percent_of_bound():
+    assert percent_of_bound([1.0, 3.0], [2.0, 6.0]) == pytest.approx(50.0)
+    with pytest.raises(PlanningError):
+        percent_of_bound([1.0], [1.0, 2.0])
+    with pytest.raises(PlanningError):
+        percent_of_bound([1.0], [np.nan])
+
+
+@pytest.mark.parametrize("kwargs, match", [({"episodes": 0}, "episodes"), ({"time_limit_s": 0.0}, "time limit"),
+                                           ({"workers": 0}, "workers")])
+def test_bad_input_errors(kwargs, match):
+    args = {"episodes": 1, "seed": 0, "time_limit_s": 1.0, "workers": 1, **kwargs}
+    with pytest.raises(PlanningError, match=match):
+        bound_episodes("single", **args)
+
+
+def test_bad_files_and_scenarios(tmp_path):
+    with pytest.raises(PlanningError, match="not found"):
+        load_bounds(tmp_path / "none.json", "single", 1, 0)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    with pytest.raises(PlanningError, match="not JSON"):
+        load_bounds(bad, "single", 1, 0)
+    from sim.config import ConfigError
+
+    with pytest.raises(ConfigError):
+        bound_episodes("nosuch", episodes=1)
+
+
+def test_cli_bad_input_is_one_line_exit_2():
+    from typer.testing import CliRunner
+
+    from ground.cli.app import app
+
+    out = CliRunner().invoke(app, ["bound", "single", "--episodes", "0"])
+    assert out.exit_code == 2
+    assert "episodes" in out.output and "Traceback" not in out.output
