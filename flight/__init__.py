@@ -3,7 +3,13 @@
 Telemetry in, supervised commands out, health and events always visible. Components, each
 testable alone:
 
-- :mod:`flight.runtime`    the decision loop, and the simulator-side protocol (read this first)
+- :mod:`flight.runtime`    the decision loop wiring the components below (protocol:
+                            ``interfaces/mavlink/PROTOCOL.md``)
+- :mod:`flight.intake`     snapshot assembly, freshness and decision-sequence checks
+- :mod:`flight.decision`   the one decision function: telemetry -> encode -> policy -> supervisor
+- :mod:`flight.commanding` TASK_COMMAND out, COMMAND_ACK in, re-sends
+- :mod:`flight.housekeeping` HEARTBEAT + EOMARL_HEALTH to the peers, events on the bus
+- :mod:`flight.sequence`   decision sequence numbers (serial-number arithmetic)
 - :mod:`flight.supervisor` safety rules and the safe-mode machine
 - :mod:`flight.policy`     verified policy bundles (ONNX) and onboard inference
 - :mod:`flight.rules`      rule policies with the same interface (``--rule-policy greedy``)

@@ -10,7 +10,7 @@
 bring-up without a trained model). ``--check`` loads and verifies everything (config, key,
 bundle, state file, socket) and exits without serving. Once listening, one line goes to
 stderr: ``eomarl-flight: sat I listening on udpin:HOST:PORT`` (with the real port when PORT
-was 0). The protocol is documented in :mod:`flight.runtime`.
+was 0). The protocol is documented in ``interfaces/mavlink/PROTOCOL.md``.
 
 Signals: SIGTERM / SIGINT shut down cleanly (final HEARTBEAT with MAV_STATE_POWEROFF, state
 file, STOPPED event, exit 0); SIGUSR1 enters safe mode by ground command, SIGUSR2 leaves it.

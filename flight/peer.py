@@ -1,6 +1,7 @@
 """The simulator's end of one satellite link, in its smallest form (tests, benchmarks, SITL reference).
 
-:class:`SimPeer` does exactly what :mod:`flight.runtime` expects of a simulator: signed
+:class:`SimPeer` does exactly what the flight runtime expects of a simulator
+(``interfaces/mavlink/PROTOCOL.md``): signed
 snapshots (four parts, one epoch, one datagram), a COMMAND_ACK for every TASK_COMMAND, and it
 collects HEARTBEAT / EOMARL_HEALTH / EOMARL_EVENT. A SITL harness can use it as is, one per
 satellite, or copy its few lines::

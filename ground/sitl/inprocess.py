@@ -1,8 +1,9 @@
 """The parity reference: the flight decision pipeline run in-process, no processes, no bus.
 
 For every satellite and decision: telemetry -> the MAVLink codec (the very messages the bus
-would carry, decoded again) -> ``encode`` / ``action_mask`` -> the policy -> the flight
-supervisor. With no faults the SITL mission must make exactly these decisions.
+would carry, decoded again) -> the flight runtime's own decision function
+(:func:`flight.decision.decide`: encode, policy, supervisor). With no faults the SITL mission
+must make exactly these decisions.
 """
 
 from __future__ import annotations
@@ -11,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from flight.decision import decide as flight_decide
 from flight.rules import rule_policy
 from flight.supervisor import Supervisor
 from ground.sitl.driver import EpisodeRecord, run_episodes
 from interfaces.mavlink import codec
-from interfaces.observation import action_mask, encode
 
 
 def load_policies(bundle: Path | None, rule: str | None, n: int, spec_name: str, k: int) -> list:
@@ -42,10 +43,7 @@ def run_inprocess(scenario, seed: int, episodes: int, *, bundle: Path | None = N
             epochs[i] += 1
             frame = codec.messages_to_frame(codec.telemetry_to_messages(tel, sat_id=i, epoch=epochs[i],
                                                                         decision_seq=seq))
-            t = frame.telemetry
-            obs, mask = encode(t, policies[i].spec), action_mask(t)
-            proposed, _ = policies[i].decide(obs, mask)
-            actions[i] = supervisors[i].review(t, mask, int(proposed), obs=obs).action
+            actions[i] = flight_decide(frame.telemetry, policies[i], supervisors[i]).verdict.action
         return actions, np.zeros(len(tels), dtype=bool)
 
     return run_episodes(cfg, seed, episodes, decide)

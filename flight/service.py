@@ -1,0 +1,120 @@
+"""The socket service loop: wait on the link socket and a wake pipe, read datagrams, run timers.
+
+It knows nothing of MAVLink: datagrams go to ``on_datagram``, operator safe-mode requests
+(queued from a signal handler or another thread) to ``on_operator``, and ``on_tick`` runs
+after every wake-up. No callback failure ever stops the loop (counted as an internal error).
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+from collections.abc import Callable
+from typing import Any
+
+from interfaces.mavlink.signing import Address
+
+_RECV_BATCH = 64
+_MAX_WAIT_S = 0.1
+
+
+class ServiceLoop:
+    """Serve one UDP socket until stopped.
+
+    Args:
+        sock: the bound, non-blocking link socket (owned by the runtime).
+        clock: monotonic clock [s].
+        on_datagram: ``(data, addr, t_rx)`` for every datagram read (must not raise).
+        on_operator: ``(enter)`` for every queued operator safe-mode request.
+        on_tick: ``()`` after every wake-up (timers, housekeeping).
+        next_deadline: ``()`` -> the next timer deadline [s] on ``clock``.
+        on_error: ``(exc, where)`` for a failure of a callback or of the socket.
+    """
+
+    def __init__(
+        self, sock: socket.socket, clock: Callable[[], float], *,
+        on_datagram: Callable[[bytes, Address, float], None], on_operator: Callable[[bool], None],
+        on_tick: Callable[[], None], next_deadline: Callable[[], float],
+        on_error: Callable[[BaseException, str], None],
+    ) -> None:  # fmt: skip
+        self.sock = sock
+        self._clock = clock
+        self._on_datagram, self._on_operator, self._on_tick = on_datagram, on_operator, on_tick
+        self._next_deadline, self._on_error = next_deadline, on_error
+        self._stop = False
+        self._operator_requests: list[bool] = []
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+
+    def run(self, duration_s: float | None = None) -> None:
+        """Serve until :meth:`stop` (or for ``duration_s`` [s])."""
+        end = None if duration_s is None else self._clock() + duration_s
+        while not self._stop:
+            now = self._clock()
+            if end is not None and now >= end:
+                break
+            wait = max(0.0, min(self._next_deadline() - now, _MAX_WAIT_S))
+            if end is not None:
+                wait = min(wait, max(0.0, end - now))
+            try:
+                ready, _, _ = select.select([self.sock, self._wake_r], [], [], wait)
+            except InterruptedError:  # pragma: no cover - PEP 475 retries select
+                ready = []
+            if self._wake_r in ready:
+                self._drain_wake()
+            while self._operator_requests:
+                self._guarded(self._on_operator, self._operator_requests.pop(0))
+            if self.sock in ready:
+                self._receive()
+            self._guarded(self._on_tick)
+
+    def stop(self) -> None:
+        """Ask :meth:`run` to return (safe from a signal handler or another thread)."""
+        self._stop = True
+        self._wake(b"x")
+
+    def request_safe_mode(self, enter: bool) -> None:
+        """Queue an operator safe-mode request (safe from a signal handler or another thread)."""
+        self._operator_requests.append(bool(enter))
+        self._wake(b"o")
+
+    def close(self) -> None:
+        """Close the wake pipe (the socket belongs to the runtime)."""
+        for s in (self._wake_r, self._wake_w):
+            try:
+                s.close()
+            except OSError:
+                pass
+
+    def _wake(self, byte: bytes) -> None:
+        try:
+            self._wake_w.send(byte)
+        except OSError:
+            pass
+
+    def _drain_wake(self) -> None:
+        try:
+            while self._wake_r.recv(64):
+                pass
+        except OSError:
+            pass
+
+    def _receive(self) -> None:
+        for _ in range(_RECV_BATCH):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except ConnectionRefusedError:
+                continue  # ICMP port unreachable after an earlier send: the peer is not up
+            except OSError as exc:
+                self._on_error(exc, "receive failed")
+                return
+            self._on_datagram(data, addr, self._clock())
+
+    def _guarded(self, fn: Callable[..., None], *args: Any) -> None:
+        try:
+            fn(*args)
+        except Exception as exc:  # noqa: BLE001 - bad input must never stop the loop
+            self._on_error(exc, "internal error")
