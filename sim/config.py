@@ -136,6 +136,23 @@ class RandomizationConfig(_Strict):
     storage_range: tuple[float, float] = (0.2, 0.8)
 
 
+class TargetSite(_Strict):
+    """One fixed imaging target on the simulator's spherical Earth."""
+
+    lat_deg: float = Field(ge=-90, le=90, allow_inf_nan=False, description="latitude [deg]")
+    lon_deg: float = Field(ge=-180, le=180, allow_inf_nan=False, description="longitude [deg], east positive")
+    priority: float = Field(1.0, ge=0, le=1, allow_inf_nan=False, description="reward of its first capture")
+
+
+class GroundStation(_Strict):
+    """One downlink ground station (visible above ``station_min_elevation_deg``)."""
+
+    name: str = Field(min_length=1)
+    lat_deg: float = Field(ge=-90, le=90, allow_inf_nan=False, description="latitude [deg]")
+    lon_deg: float = Field(ge=-180, le=180, allow_inf_nan=False, description="longitude [deg], east positive")
+    altitude_m: float = Field(0.0, allow_inf_nan=False, description="[m]; informational (access uses the sphere)")
+
+
 class ScenarioConfig(_Strict):
     """A complete scenario: constellation, satellites, targets, stations, episode and reward."""
 
@@ -150,7 +167,11 @@ class ScenarioConfig(_Strict):
     observation: Literal["eomarl-v1", "paper18"] = "eomarl-v1"
     imaging_min_elevation_deg: float = Field(45.0, ge=0, lt=90)
     station_min_elevation_deg: float = Field(10.0, ge=0, lt=90)
-    stations: Literal["bsk"] = "bsk"
+    stations: Literal["bsk"] | tuple[GroundStation, ...] = Field(
+        "bsk", description="'bsk': BSK-RL's 7-station network (sim.stations); or the stations themselves")
+    targets: tuple[TargetSite, ...] = Field(
+        (), description="fixed targets, the same every episode (num_targets = their count); "
+                        "empty: num_targets drawn uniformly on the sphere each episode")
     episode_duration_s: float = Field(11400.0, gt=0, description="2 x 5700 s (paper's code)")
     fixed_action_duration_s: float = Field(20.0, gt=0, description="downlink/desat/charge duration")
     max_step_duration_s: float = Field(600.0, gt=0)
@@ -173,7 +194,19 @@ class ScenarioConfig(_Strict):
                 raise ValueError(f"satellite_overrides[{i}]: {first['msg']} ({first['loc']})") from None
         if self.observation == "paper18" and self.k != 4:
             raise ValueError("observation 'paper18' needs k = 4")
+        if self.targets and self.num_targets != len(self.targets):
+            raise ValueError(f"num_targets is {self.num_targets} but {len(self.targets)} targets are given "
+                             "(leave num_targets out to use the file's count)")
+        if not isinstance(self.stations, str) and not self.stations:
+            raise ValueError("stations: give at least one ground station, or 'bsk' for the default network")
         return self
+
+    @model_validator(mode="before")
+    @classmethod
+    def _count_targets(cls, data):
+        if isinstance(data, dict) and data.get("targets") and "num_targets" not in data:
+            data = {**data, "num_targets": len(data["targets"])}
+        return data
 
     @property
     def num_satellites(self) -> int:
@@ -197,7 +230,10 @@ def validate_config(data: dict) -> ScenarioConfig:
 
 
 def load_config_file(path: str | Path) -> ScenarioConfig:
-    """Load a scenario from a TOML file (same field names as :class:`ScenarioConfig`)."""
+    """Load a scenario from a TOML file (same field names as :class:`ScenarioConfig`, plus
+    ``targets_file`` / ``stations_file``: see :mod:`sim.scenario_files`)."""
+    from sim.scenario_files import resolve_file_references
+
     path = Path(path)
     try:
         data = tomllib.loads(path.read_text())
@@ -206,4 +242,4 @@ def load_config_file(path: str | Path) -> ScenarioConfig:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"scenario file {path} is not valid TOML: {exc}") from None
     data.setdefault("name", path.stem)
-    return validate_config(data)
+    return validate_config(resolve_file_references(data, path.parent))

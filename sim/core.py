@@ -66,7 +66,7 @@ from sim.orbit import (
     rotate_orbits,
 )
 from sim.scenarios import get_scenario
-from sim.stations import station_unit_vectors
+from sim.stations import station_unit_vectors, target_unit_vectors
 from sim.vec3 import dot, matvec, norm, to_first, to_last
 from sim.wheel_power import kinetic_energy_j, motor_energy_j, path_energy_j
 
@@ -200,7 +200,7 @@ class VectorConstellation:
     def _precompute_orbit_windows(self) -> None:
         """Ground-station and eclipse windows depend only on the orbits: compute them once."""
         cfg, n = self.config, self.n
-        stations = station_unit_vectors()[None]
+        stations = station_unit_vectors(cfg)[None]
         lam_gs = central_angle_rad(self.orbits.a_m[0], np.deg2rad(cfg.station_min_elevation_deg))
         gs = point_windows(self._params, stations, np.zeros(n, dtype=np.int64), float(np.cos(lam_gs)),
                            0.0, self._duration)
@@ -334,8 +334,13 @@ class VectorConstellation:
         lon = np.stack([d["lon"] for d in draws])
         rho = np.sqrt(1.0 - z * z)
         pts = np.stack([rho * np.cos(lon), rho * np.sin(lon), z], axis=-1)  # (M, T, 3)
+        priority = np.stack([d["priority"] for d in draws])
+        if cfg.targets:  # the scenario's own targets, every episode (the draws above keep the streams aligned)
+            fixed, fixed_priority = target_unit_vectors(cfg)
+            pts = np.broadcast_to(fixed, pts.shape).copy()
+            priority = np.broadcast_to(fixed_priority, priority.shape).copy()
         self.tgt_ecef[envs] = pts
-        self.tgt_priority[envs] = np.stack([d["priority"] for d in draws])
+        self.tgt_priority[envs] = priority
         w_open, w_close, w_tgt, count = self._target_windows(pts)
         if w_open.shape[1] > self.w_open.shape[2]:
             self._grow_windows(max(w_open.shape[1], int(self.w_open.shape[2] * 1.5)))

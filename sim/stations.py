@@ -26,8 +26,25 @@ def latlon_to_unit(lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
     return np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
 
 
-def station_unit_vectors() -> np.ndarray:
-    """(7, 3) ECEF unit vectors of the default stations."""
-    lat = np.array([s[1] for s in BSK_STATIONS])
-    lon = np.array([s[2] for s in BSK_STATIONS])
+def station_sites(cfg=None) -> tuple[tuple[str, float, float, float], ...]:
+    """(name, latitude [deg], longitude [deg], altitude [m]) of a scenario's stations
+    (``cfg.stations``: ``"bsk"`` or its own list; no scenario: the default network)."""
+    stations = "bsk" if cfg is None else cfg.stations
+    if isinstance(stations, str):
+        return BSK_STATIONS
+    return tuple((s.name, s.lat_deg, s.lon_deg, s.altitude_m) for s in stations)
+
+
+def station_unit_vectors(cfg=None) -> np.ndarray:
+    """(S, 3) ECEF unit vectors of a scenario's stations (no scenario: the 7 default stations)."""
+    sites = station_sites(cfg)
+    lat = np.array([s[1] for s in sites])
+    lon = np.array([s[2] for s in sites])
     return latlon_to_unit(lat, lon)
+
+
+def target_unit_vectors(cfg) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 3) ECEF unit vectors and (T,) priorities of a scenario's fixed targets (empty if it draws them)."""
+    lat = np.array([t.lat_deg for t in cfg.targets], dtype=float)
+    lon = np.array([t.lon_deg for t in cfg.targets], dtype=float)
+    return latlon_to_unit(lat, lon).reshape(-1, 3), np.array([t.priority for t in cfg.targets], dtype=float)
