@@ -18,20 +18,22 @@ from sim.config import ScenarioConfig
 from sim.core import VectorConstellation
 
 CFG = ScenarioConfig(name="handmade", num_targets=3, episode_duration_s=900.0)
-PRIORITY = np.array([0.9, 0.8, 0.5])
+PRIORITY = np.array([0.6, 0.9, 0.5])
 
 
 class HandMade(VectorConstellation):
-    """Three targets beside the ground track: two a few seconds apart on either side, one later."""
+    """Three targets: two abreast on either side of the ground track (one slew apart is too far), one later."""
 
     def _draw_episode(self, rng):
         d = super()._draw_episode(rng)
         lat, lon = [], []
-        for t, dlat in ((300.0, 2.0), (306.0, -2.0), (500.0, 0.5)):
+        for t, cross in ((300.0, 3.85), (300.0, -3.85), (500.0, 0.5)):  # cross-track Earth central angle [deg]
             geo = self._geometry_at(np.array([t]))
-            x, y, z = geo.r_hat[:, 0, 0]
-            lat.append(np.arcsin(z) + np.deg2rad(dlat))
-            lon.append(np.arctan2(y, x) - geo.theta[0, 0])
+            r, v = geo.r_hat[:, 0, 0], geo.v_hat[:, 0, 0]
+            normal = np.cross(r, v) / np.linalg.norm(np.cross(r, v))
+            p = np.cos(np.deg2rad(cross)) * r + np.sin(np.deg2rad(cross)) * normal  # inertial
+            lat.append(np.arcsin(p[2]))
+            lon.append(np.arctan2(p[1], p[0]) - geo.theta[0, 0])
         d["z"], d["lon"], d["priority"] = np.sin(lat), np.array(lon), PRIORITY.copy()
         return d
 
@@ -72,7 +74,9 @@ def test_handmade_episode_has_all_three_targets(handmade):
 def test_solver_finds_the_brute_force_optimum(handmade):
     env, inst, sch = handmade
     optimum = _brute_force(HandMade(CFG, num_envs=1, seed=3, autoreset=False))
-    assert optimum > 0
+    # the abreast pair is one slew too far apart: the known optimum takes the better of it and the third
+    assert optimum == pytest.approx(PRIORITY[1] + PRIORITY[2], abs=1e-9)
+    assert sorted(tgt for sat in sch.images for _, tgt, _ in sat) == [1, 2]
     assert sch.model_return == pytest.approx(optimum, abs=1e-9)
     assert sch.bound >= optimum - 1e-9
     assert sch.gap == pytest.approx(0.0, abs=1e-3)

@@ -3,20 +3,19 @@
 Times are integer *ticks* of the simulator's event step (``event_time_step_s``, 1 s by default):
 the simulator fires every image on a tick, so image times are integers in these units.
 
-The instance is time-indexed at the simulator's decision granularity. A *node* is (window w,
-tick t): the satellite's image of w fires at t, and it decides its next task at once (an image
-ends the decision step). From node (u, t) the satellite may pick window v only if v is among
-the next K windows of its opportunity list at t (the action space: windows sorted by close
-time, closed ones dropped, u's target dropped once imaged), i.e. t >= the close of the K-th
-window below v. The image of v then fires at the tick the simulator computes: slew from the
-pointing at u's target at t to v's pointing frame through angle theta, ready after
-``slew_time(theta - tolerance) + settle`` (at once when theta <= tolerance), at least one tick
-later, never before v opens, and it must fire before v closes. Each (node, v) pair is an *edge*
-with that exact arrival tick; only nodes reachable from the first decision (t = 0, nadir
-pointing, one of the K first windows) are kept. A node does not remember which windows its path
-imaged, so a path may return to a window or target: the solver's coupling constraints (one image
-per target) forbid it, and the list count ignores the windows the path already took (they would
-only make more room on the list).
+The instance is time-indexed at the simulator's decision granularity. A *node* (state) is
+(window u, tick t, memory): the satellite's image of u fires at t and it decides its next task at
+once (an image ends the decision step); the memory is the set of its own images whose windows
+are still open at t. The memory decides the opportunity list exactly: windows sorted by close
+time, closed ones dropped, targets this satellite imaged dropped, the first K selectable. From
+a node the satellite may pick window v when v is on that list; the image of v then fires at the
+tick the simulator computes: slew from the pointing at u's target at t to v's pointing frame
+through angle theta, ready after ``slew_time(theta - tolerance) + settle`` (at once when
+theta <= tolerance), at least one tick later, never before v opens, and it must fire before v
+closes. Each (node, v) pair is an *edge* with that exact arrival tick; only nodes reachable from
+the first decision (t = 0, nadir pointing, one of the K first windows) are kept. A path never
+returns to a window (an imaged window stays in the memory until it closes); a target seen on two
+passes could be imaged twice, which the solver's one-image-per-target constraint forbids.
 """
 
 from __future__ import annotations
@@ -32,6 +31,7 @@ from sim.core import VectorConstellation
 from sim.orbit import ecef_to_eci_components
 
 _CHUNK = 50_000  # edges per vectorised slew computation
+_MEMORY = 4  # own still-open images a list may skip, beyond K (wider candidate pairs)
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,9 @@ def build_instance(env: VectorConstellation, env_index: int) -> EpisodeInstance:
 
 
 def _window_pairs(idx, win_target, close, lo, hi, q, k):
-    """Pairs u -> v (flat window ids) the K-slot list allows at some tick of u, with the first such tick."""
+    """Pairs u -> v (flat window ids of one satellite) the K-slot list may allow at some tick of u,
+    with the first such tick (optimistic: up to ``_MEMORY`` of the satellite's own open images
+    off the list; :func:`_state_graph` applies the exact count)."""
     w = idx.size
     empty = np.zeros(0, dtype=np.int64)
     if w < 2:
@@ -168,7 +170,7 @@ def _window_pairs(idx, win_target, close, lo, hi, q, k):
     c = close[idx]
     # v may close before u only if it closes after u's first tick
     back = max(int((np.arange(w) - np.searchsorted(c, lo[idx] * q, side="right")).max()), 0)
-    delta = np.concatenate([np.arange(-back, 0), np.arange(1, k + 1)])
+    delta = np.concatenate([np.arange(-back, 0), np.arange(1, k + _MEMORY + 1)])
     i = np.repeat(np.arange(w), delta.size)
     j = i + np.tile(delta, w)
     ok = (j >= 0) & (j < w)
@@ -176,8 +178,7 @@ def _window_pairs(idx, win_target, close, lo, hi, q, k):
     u, v = idx[i], idx[j]
     ok = (win_target[u] != win_target[v]) & (c[j] > lo[u] * q)
     i, j, u, v = i[ok], j[ok], u[ok], v[ok]
-    # the K-th window below v in close order (u excluded: its target is self-imaged) must have closed
-    below = np.where((i < j) & (i >= j - k), j - k - 1, j - k)
+    below = j - k - _MEMORY - 1
     min_tick = np.where(below >= 0, _tick_ceil(c[np.maximum(below, 0)], q), 0)
     first = np.maximum(lo[u], min_tick)
     ok = first <= hi[u]
@@ -201,9 +202,8 @@ def _satellite_graph(env, env_index, s_index, idx, win_target, win_close, lo, hi
                                        pointing_frames(env, env_index, sat, t_s, win_target[ev[sl]]))
         arrive[sl] = np.maximum(ready_tick(env, sat, theta, dep[sl].astype(np.float64)), lo[ev[sl]])
     ok = arrive <= hi[ev]
-    eu, ev, dep, arrive = eu[ok], ev[ok], dep[ok], arrive[ok]
     starts = _start_nodes(env, env_index, s_index, idx, win_target, lo, hi)
-    return _reachable_graph(eu, dep, ev, arrive, starts, int(lo.size), int(hi.max(initial=0)) + 1)
+    return _state_graph(eu[ok], dep[ok], ev[ok], arrive[ok], starts, idx, win_target, win_close, q, env.config.k)
 
 
 def _start_nodes(env, env_index, s_index, idx, win_target, lo, hi):
@@ -220,32 +220,76 @@ def _start_nodes(env, env_index, s_index, idx, win_target, lo, hi):
     return cand[ok], tick[ok]
 
 
-def _reachable_graph(eu, dep, ev, arrive, starts, num_windows, span) -> SatelliteGraph:
-    """Keep the nodes reachable from the starts (edges go forward in time: one pass in departure order)."""
-    key_src = eu * span + dep
-    key_dst = ev * span + arrive
-    reach = np.zeros(num_windows * span, dtype=bool)
-    reach[starts[0] * span + starts[1]] = True
-    order = np.argsort(dep, kind="stable")
-    live = np.zeros(order.size, dtype=bool)
-    src_l, dst_l = key_src[order].tolist(), key_dst[order].tolist()
-    for pos in range(len(src_l)):
-        if reach[src_l[pos]]:
-            reach[dst_l[pos]] = True
-            live[pos] = True
-    keys = np.flatnonzero(reach)
-    node_tick = keys % span
-    by_tick = np.argsort(node_tick, kind="stable")
-    keys, node_tick = keys[by_tick], node_tick[by_tick]
-    node_of = {int(kk): i for i, kk in enumerate(keys)}
-    e_src = np.array([node_of[k] for k in key_src[order][live].tolist()], dtype=np.int64)
-    e_dst = np.array([node_of[k] for k in key_dst[order][live].tolist()], dtype=np.int64)
+def _state_graph(eu, dep, ev, arrive, starts, idx, win_target, win_close, q, k) -> SatelliteGraph:
+    """Expand the candidate edges into the states reachable from the starts.
+
+    A state is (window u just imaged, tick t, the satellite's own images whose windows are still
+    open at t). That memory decides the list exactly: v is selectable iff it is not one of them,
+    has not closed, and at most K-1 other listed windows close before it. Edges go forward in
+    time, so one pass over the ticks in order visits every state after all its predecessors.
+    """
+    offset = int(idx[0]) if idx.size else 0
+    close = win_close[idx] if idx.size else np.zeros(0)
+    span = int(max(dep.max(initial=0), arrive.max(initial=0), starts[1].max(initial=0))) + 1
+    key = eu * span + dep
+    order = np.argsort(key, kind="stable")
+    key, ev_l, arr_l = key[order], (ev - offset)[order], arrive[order]
+    uniq, first = np.unique(key, return_index=True)
+    bounds = dict(zip(uniq.tolist(), zip(first.tolist(), np.append(first[1:], key.size).tolist(), strict=True),
+                      strict=True))
+    ev_l, arr_l = ev_l.tolist(), arr_l.tolist()
+    close_l, tgt_l = close.tolist(), win_target[idx].tolist()
+    passed_at = np.searchsorted(close, np.arange(span) * q, side="right").tolist()  # windows closed by each tick
+    state_id: dict[tuple, int] = {}
+    states: list[tuple] = []
+    by_tick: list[list[int]] = [[] for _ in range(span)]
+    edges_src: list[int] = []
+    edges_dst: list[int] = []
+
+    def add(w: int, t: int, mem: tuple) -> int:
+        st = (w, t, mem)
+        sid = state_id.get(st)
+        if sid is None:
+            sid = state_id[st] = len(states)
+            states.append(st)
+            by_tick[t].append(sid)
+        return sid
+
+    start_ids = [add(int(w) - offset, int(t), tuple(x for x in (int(w) - offset,) if close_l[x] > t * q))
+                 for w, t in zip(starts[0].tolist(), starts[1].tolist(), strict=True)]
+    for t in range(span):
+        for sid in by_tick[t]:
+            u, _, mem = states[sid]
+            rng = bounds.get((u + offset) * span + t)
+            if rng is None:
+                continue
+            passed = passed_at[t]
+            mem_targets = {tgt_l[x] for x in mem}
+            for e in range(rng[0], rng[1]):
+                v = ev_l[e]
+                if v < passed or v in mem or tgt_l[v] in mem_targets:
+                    continue
+                ahead = v - passed - sum(1 for x in mem if x < v)
+                if ahead >= k:
+                    continue
+                tau = arr_l[e]
+                new_mem = tuple(sorted(x for x in (*mem, v) if close_l[x] > tau * q))
+                edges_src.append(sid)
+                edges_dst.append(add(v, tau, new_mem))
+    m = len(states)
+    node_win = np.array([st[0] + offset for st in states], dtype=np.int64)
+    node_tick = np.array([st[1] for st in states], dtype=np.int64)
+    # renumber by tick (stable), CSR over the source
+    perm = np.argsort(node_tick, kind="stable")
+    rank = np.empty(m, dtype=np.int64)
+    rank[perm] = np.arange(m)
+    e_src = rank[np.array(edges_src, dtype=np.int64)] if edges_src else np.zeros(0, dtype=np.int64)
+    e_dst = rank[np.array(edges_dst, dtype=np.int64)] if edges_dst else np.zeros(0, dtype=np.int64)
     srt = np.argsort(e_src, kind="stable")
-    e_src, e_dst = e_src[srt], e_dst[srt]
-    ptr = np.zeros(keys.size + 1, dtype=np.int64)
-    np.cumsum(np.bincount(e_src, minlength=keys.size), out=ptr[1:])
-    start_nodes = np.array([node_of[int(k)] for k in (starts[0] * span + starts[1]).tolist()], dtype=np.int64)
-    return SatelliteGraph(keys // span, node_tick, ptr, e_dst, start_nodes)
+    ptr = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(np.bincount(e_src, minlength=m), out=ptr[1:])
+    return SatelliteGraph(node_win[perm], node_tick[perm], ptr, e_dst[srt],
+                          rank[np.array(start_ids, dtype=np.int64)] if start_ids else np.zeros(0, dtype=np.int64))
 
 
 def _resources(env, env_index, win_sat):

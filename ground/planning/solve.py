@@ -31,7 +31,10 @@ from ground.planning.instance import EpisodeInstance, SatelliteGraph
 
 PRIORITY_SCALE = 10_000
 """Priorities (in [0, 1]) become integers in the CP-SAT master's objective."""
-MAX_ITERATIONS = 400
+MAX_ITERATIONS = 2000
+REPAIR_EVERY = 5
+STALL_ITERATIONS = 20
+"""Subgradient iterations between two feasible team schedules."""
 
 
 @dataclass(frozen=True)
@@ -103,13 +106,15 @@ def solve_instance(inst: EpisodeInstance, time_limit_s: float, workers: int = 1,
     slots = inst.storage_slots
     binding = slots >= 0
     lam = np.zeros(prio.size)
-    mu = np.zeros(inst.num_satellites)
+    nu = np.zeros(inst.num_satellites)  # storage multipliers of (images / slots <= 1): same scale as lam
+    per_slot = np.where(binding, 1.0 / np.maximum(slots, 1), 0.0)
     best_bound, best_ret, best_paths = np.inf, 0.0, [[] for _ in pricers]
     columns: list[set[tuple[int, ...]]] = [set() for _ in pricers]
     theta, stall, it = 1.0, 0, 0
     while it < MAX_ITERATIONS and time.perf_counter() < deadline:
         it += 1
-        paths, total = [], float(lam.sum() + (mu * np.where(binding, slots, 0)).sum())
+        mu = nu * per_slot  # price of one image on each satellite
+        paths, total = [], float(lam.sum() + nu.sum())
         for s, pr in enumerate(pricers):
             price = prio[pr.node_target] - lam[pr.node_target] - mu[s]
             value, path = pr.best(price)
@@ -120,13 +125,15 @@ def solve_instance(inst: EpisodeInstance, time_limit_s: float, workers: int = 1,
             best_bound, stall = total, 0
         else:
             stall += 1
-            if stall >= 5:
+            if stall >= STALL_ITERATIONS:
                 theta, stall = theta / 2, 0
-        ret, team = _sequential_schedule(pricers, prio, slots, mu, order=np.roll(np.arange(len(pricers)), it))
-        for s, path in enumerate(team):
-            columns[s].add(tuple(path))
-        if ret > best_ret:
-            best_ret, best_paths = ret, team
+        if it <= 3 or it % REPAIR_EVERY == 0:
+            ret, team = _sequential_schedule(pricers, prio, slots, mu,
+                                             order=np.roll(np.arange(len(pricers)), it))
+            for s, path in enumerate(team):
+                columns[s].add(tuple(path))
+            if ret > best_ret:
+                best_ret, best_paths = ret, team
         if best_bound - best_ret <= tolerance * max(best_bound, 1e-9) or theta < 1e-4:
             break
         # subgradient of L: 1 - (images of each target), slots - (images of each binding satellite)
@@ -134,13 +141,13 @@ def solve_instance(inst: EpisodeInstance, time_limit_s: float, workers: int = 1,
         for s, path in enumerate(paths):
             np.add.at(count, pricers[s].node_target[path], 1.0)
         g_lam = 1.0 - count
-        g_mu = np.where(binding, slots - np.array([len(p) for p in paths]), 0.0)
-        norm2 = float((np.minimum(g_lam, 0) ** 2).sum() + (g_lam[lam > 0] ** 2).sum() + (g_mu ** 2).sum())
+        g_nu = np.where(binding, 1.0 - np.array([len(p) for p in paths]) * per_slot, 0.0)
+        norm2 = float(((g_lam < 0) | (lam > 0)) @ (g_lam ** 2) + ((g_nu < 0) | (nu > 0)) @ (g_nu ** 2))
         if norm2 <= 0:
             break  # the relaxed optimum satisfies the coupling: it is optimal
         step = theta * (best_bound - best_ret) / norm2
         lam = np.maximum(0.0, lam - step * g_lam)
-        mu = np.maximum(0.0, mu - step * g_mu)
+        nu = np.maximum(0.0, nu - step * g_nu)
     notes = []
     if best_bound - best_ret > tolerance * max(best_bound, 1e-9) and time.perf_counter() >= deadline:
         notes.append(f"time limit reached after {it} subgradient iterations: the bound is the best one reached")
