@@ -52,7 +52,7 @@ def sitl_command(
                 records = sitl.episodes
         report = build_report(out.name, cfg.name, seed, records, k=cfg.k, sitl=sitl, faults=spec.describe(),
                               policy=policy)
-        write_report(out, report, records, cfg.k)
+        write_report(out, report, records, cfg.k, scenario=cfg, event_logs=sitl.event_logs if sitl else None)
     except EomarlError as exc:
         console.print(f"[bold red]error:[/] {exc}")
         raise typer.Exit(code=2) from None

@@ -101,116 +101,75 @@ def build_report(name: str, scenario: str, seed: int, episodes: list[EpisodeReco
     return report
 
 
-def write_report(out: Path, report: dict, episodes: list[EpisodeRecord], k: int) -> list[Path]:
-    """Write report.json, report.md and the PNG plots; returns the files written."""
+def write_report(out: Path, report: dict, episodes: list[EpisodeRecord], k: int, *, scenario=None,
+                 event_logs: dict[int, Path] | None = None) -> list[Path]:
+    """Write report.json, report.md and the PNG figures (:func:`ground.viz.mission.mission_figures`:
+    world map, timelines, Gantt chart of episode 0; ``scenario`` adds stations and missed targets,
+    ``event_logs`` the flight processes' safe mode and faults; restarts come from the kills in
+    ``report["faults"]``); returns the files written."""
+    from ground.sitl.faults import FaultSpec, FaultSpecError
+    from ground.viz.mission import mission_figures
+
+    try:
+        kills = [(kk.sat_id, kk.mission_time_s) for kk in FaultSpec.parse(report.get("faults")).kills]
+    except FaultSpecError:  # "none" or a description that is not a spec: no kills
+        kills = []
+
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "report.json", report)
     files = [out / "report.json"]
-    files += plot_timelines(out, episodes[0], k)
-    files.append(plot_world_map(out / "world_map.png", episodes[0]))
+    files += mission_figures(out, episodes[0], k, scenario=scenario, event_logs=event_logs, kills=kills)
     write_bytes_atomic(out / "report.md", markdown(report, [f.name for f in files[1:]]).encode())
     files.append(out / "report.md")
     return files
 
 
 def markdown(report: dict, images: list[str]) -> str:
+    """report.md: a summary, then markdown tables (per satellite, actions, faults) and the figures."""
+    from ground.viz.tables import counters_table, markdown_table
+
     t = report["total"]
     lines = [f"# Mission report: {report['name']}", "",
              f"Scenario `{report['scenario']}`, seed {report['seed']}, policy `{report['policy']}`, "
-             f"faults `{report['faults']}`.", "",
-             f"Team return {t['return_mean']:.2f} ± {t['return_std']:.2f} over {t['episodes']} episode(s); "
-             f"{t['unique_captures']} unique captures, priority {t['priority_captured']:.2f}, "
-             f"{t['downlinked_gb']:.3f} GB downlinked, {t['failures']} failure(s), {t['decisions']} decisions, "
-             f"{t['missed_decisions']} missed.", ""]
+             f"faults `{report['faults']}`.", ""]
+    totals = [("episodes", t["episodes"]), ("team return", f"{t['return_mean']:.2f} ± {t['return_std']:.2f}"),
+              ("unique captures", t["unique_captures"]), ("priority captured", t["priority_captured"]),
+              ("downlinked GB", t["downlinked_gb"]), ("failures", t["failures"]), ("decisions", t["decisions"]),
+              ("missed decisions", t["missed_decisions"])]
     if "wall_s" in t:
-        lines += [f"Wall time {t['wall_s']:.1f} s ({t['decisions_per_s']:.1f} decisions/s); forged messages sent "
-                  f"{t['forged_sent']}, rejected by signing at the simulator {t['forged_rejected_by_sim']}.", ""]
-    cols = ["sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "overrides",
-            "restarts",
-            "policy p50/p99 ms"]
-    lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for s in report["satellites"]:
-        ov = s.get("supervisor_overrides") or {}
+        totals += [("wall time s", t["wall_s"]), ("decisions/s", t["decisions_per_s"]),
+                   ("forged messages sent", t["forged_sent"]),
+                   ("forged rejected by signing at the simulator", t["forged_rejected_by_sim"]),
+                   ("forged accepted by the simulator", t["forged_accepted_by_sim"])]
+    lines += ["## Totals", "", markdown_table(["", "value"], totals), ""]
+    sats = report["satellites"]
+    rows = []
+    for s in sats:
         lat = (f"{s['policy_latency_p50_ms']:.3f} / {s['policy_latency_p99_ms']:.3f}"
-               if s.get("policy_latency_p50_ms") is not None else "-")
-        lines.append(f"| {s['sat_id']} | {s['capture_reward']:.2f} | {s['rewarded_captures']} | "
-                     f"{s['downlinked_gb']:.3f} | {s['failures']} | {s['missed_decisions']} | "
-                     f"{', '.join(f'{k}: {v}' for k, v in ov.items()) or '0'} | {s.get('restarts', 0)} | {lat} |")
-    lines += [""]
-    for s in report["satellites"]:
-        if s.get("faults"):
-            f = s["faults"]
-            lines.append(f"- sat {s['sat_id']} faults to flight {f['to_flight']}, from flight {f['from_flight']}; "
-                         f"simulator link rejected {s['sim_link_rx']}")
-    lines += [""] + [f"![{img}]({img})" for img in images] + [""]
+               if s.get("policy_latency_p50_ms") is not None else None)
+        rows.append([s["sat_id"], f"{s['capture_reward']:.2f}", s["rewarded_captures"], s["downlinked_gb"],
+                     s["failures"], s["missed_decisions"], s.get("supervisor_overrides") or {}, s.get("restarts", 0),
+                     s.get("flight_mode_at_end"), lat])
+    lines += ["## Satellites", "", markdown_table(
+        ["sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "overrides",
+         "restarts", "mode at end", "policy p50 / p99 ms"], rows), ""]
+    if sats and sats[0].get("action_counts"):
+        names = list(sats[0]["action_counts"])
+        lines += ["## Actions", "", markdown_table(
+            ["sat", *names], [[s["sat_id"], *[s["action_counts"].get(a, 0) for a in names]] for s in sats]), ""]
+    faulty = [s for s in sats if s.get("faults")]
+    if faulty:
+        per_link = {}
+        for s in faulty:
+            per_link[f"sat {s['sat_id']} simulator -> flight"] = s["faults"]["to_flight"]
+            per_link[f"sat {s['sat_id']} flight -> simulator"] = s["faults"]["from_flight"]
+        lines += ["## Fault injection", "", counters_table("link direction", per_link), ""]
+        rejected = {f"sat {s['sat_id']}": s["sim_link_rx"] for s in faulty if isinstance(s.get("sim_link_rx"), dict)}
+        if rejected:
+            lines += ["Simulator link receive counters:", "", counters_table("satellite", rejected), ""]
+        flight_rx = {f"sat {s['sat_id']}": s["flight_rx_rejected"] for s in faulty
+                     if isinstance(s.get("flight_rx_rejected"), dict)}
+        if flight_rx:
+            lines += ["Flight link receive counters:", "", counters_table("satellite", flight_rx), ""]
+    lines += ["## Figures", ""] + [f"![{img}]({img})" for img in images] + [""]
     return "\n".join(lines)
-
-
-def plot_timelines(out: Path, ep: EpisodeRecord, k: int) -> list[Path]:
-    """One PNG per satellite: battery, storage, wheel speeds over time, eclipses and station windows
-    shaded, actions marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = np.array(ep.time_s) / 60.0
-    acts = np.array(ep.actions)
-    names = action_names(k)
-    files = []
-    for i in range(acts.shape[1]):
-        fig, (ax, axa) = plt.subplots(2, 1, figsize=(10, 5), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
-        for a, b in ep.eclipses[i]:
-            ax.axvspan(a / 60, b / 60, color="0.85", lw=0, label="eclipse" if a == ep.eclipses[i][0][0] else None)
-        for a, b in ep.stations[i]:
-            ax.axvspan(a / 60, b / 60, color="tab:green", alpha=0.15, lw=0,
-                       label="station window" if a == ep.stations[i][0][0] else None)
-        ax.plot(t, np.array(ep.battery_fraction)[:, i], label="battery")
-        ax.plot(t, np.array(ep.storage_fraction)[:, i], label="storage")
-        ax.plot(t, np.array(ep.wheel_fraction)[:, i], label="max |wheel| / limit")
-        ax.set_ylabel("fraction")
-        ax.set_ylim(-0.02, 1.05)
-        ax.set_xlim(0, max(t[-1] if t.size else 1, 1e-3))
-        ax.legend(loc="upper right", fontsize=7, ncol=3)
-        ax.set_title(f"satellite {i}")
-        axa.scatter(t, acts[:, i], s=4, c=acts[:, i], cmap="tab10", vmin=0, vmax=9)
-        axa.set_yticks(range(len(names)), names, fontsize=6)
-        axa.set_xlabel("mission time [min]")
-        fig.tight_layout()
-        path = out / f"timeline_sat{i}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path)
-    return files
-
-
-def plot_world_map(path: Path, ep: EpisodeRecord) -> Path:
-    """Captured targets coloured by satellite, with the ground tracks (equirectangular)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(10, 5))
-    colors = plt.get_cmap("tab10")
-    if ep.track_latlon is not None:
-        for i, track in enumerate(ep.track_latlon):
-            lon = track[:, 1].copy()
-            lon[np.abs(np.diff(lon, prepend=lon[0])) > 180] = np.nan  # no lines across the date line
-            ax.plot(lon, track[:, 0], color=colors(i), lw=0.6, alpha=0.5)
-    caps = np.array(ep.captured_latlon) if ep.captured_latlon else np.zeros((0, 3))
-    for i in np.unique(caps[:, 0]).astype(int) if caps.size else []:
-        sel = caps[:, 0] == i
-        ax.scatter(caps[sel, 2], caps[sel, 1], s=10, color=colors(i), label=f"sat {i} ({sel.sum()})")
-    ax.set_xlim(-180, 180)
-    ax.set_ylim(-90, 90)
-    ax.set_xlabel("longitude [deg]")
-    ax.set_ylabel("latitude [deg]")
-    ax.set_title("captured targets and ground tracks")
-    if caps.size:
-        ax.legend(fontsize=7, loc="lower left")
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
