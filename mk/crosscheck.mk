@@ -14,7 +14,7 @@ BSK_PROJECT_DEPS := "numpy>=1.26" "gymnasium>=1.0" "pettingzoo>=1.24" "pydantic>
 CROSSCHECK_EPISODES ?= 3
 CROSSCHECK_BUNDLE ?=
 
-.PHONY: bsk-venv crosscheck crosscheck-physics crosscheck-transfer crosscheck-test crosscheck-report
+.PHONY: bsk-venv crosscheck crosscheck-physics crosscheck-table crosscheck-transfer crosscheck-test crosscheck-report
 
 bsk-venv: $(BSK_STAMP)
 
@@ -27,9 +27,18 @@ $(BSK_STAMP): pyproject.toml
 	$(BSK_BIN)/python scripts/bsk_offline_setup.py --cache $(BSK_CACHE)
 	touch $(BSK_STAMP)
 
+# the paper's three constellations, plus single-satellite orbits chosen for their geometry: i = 50 deg at
+# an equinox and at a solstice, and a sun-synchronous orbit started at the node (osculating vs mean a)
+CROSSCHECK_ORBITS := $(wildcard ground/crosscheck/orbits/*.toml)
+
 crosscheck-physics: $(BSK_STAMP)
 	BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) $(BSK_BIN)/python -m ground.cli.crosscheck physics \
-		--scenario single --scenario cluster --scenario walker
+		--scenario single --scenario cluster --scenario walker $(foreach f,$(CROSSCHECK_ORBITS),--scenario $(f))
+
+# the transfer table over every paper scenario (resumes: rows already in transfer_table.json are skipped)
+crosscheck-table: $(BSK_STAMP)
+	BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) nice $(BSK_BIN)/python -m ground.cli.crosscheck table \
+		--episodes $(or $(CROSSCHECK_TABLE_EPISODES),5)
 
 crosscheck-transfer: $(BSK_STAMP)
 	for s in single cluster; do \

@@ -57,6 +57,7 @@ from sim.ephemeris import (
     julian_date,
     sun_direction_eci,
 )
+from sim.mean_elements import mean_orbits
 from sim.orbit import (
     CircularOrbits,
     CommonRateStates,
@@ -183,12 +184,16 @@ class VectorConstellation:
         # inertial axes: the IAU Earth pole frame (sim.ephemeris), in which Earth-fixed = Rz(W) inertial
         self.pole_frame = iau_pole_frame(self.jd0)
         self.theta0 = iau_prime_meridian_rad(self.jd0)
-        self.orbits_j2000 = build_orbits(cfg, gmst_rad(self.jd0))  # the scenario's elements, J2000 axes
-        self.orbits = rotate_orbits(self.orbits_j2000, self.pole_frame, self.theta0)
+        # the scenario's elements are osculating, on J2000 axes (what Basilisk integrates from); the
+        # simulator propagates the mean elements of that state on the pole frame (sim.mean_elements)
+        self.orbits_j2000 = build_orbits(cfg, gmst_rad(self.jd0))
+        self.orbits = mean_orbits(rotate_orbits(self.orbits_j2000, self.pole_frame, self.theta0))
         self._params = self.orbits.params()
-        self._states = CommonRateStates(self._params) if CommonRateStates.applies(self._params) else \
+        self._radius = self.orbits.radius_m
+        common = CommonRateStates.applies(self._params, cfg.episode_duration_s)
+        self._states = CommonRateStates(self._params) if common else \
             functools.partial(eci_state_components, self._params)
-        self._lam_img = float(central_angle_rad(self.orbits.a_m[0], np.deg2rad(cfg.imaging_min_elevation_deg)))
+        self._lam_img = float(central_angle_rad(self._radius[0], np.deg2rad(cfg.imaging_min_elevation_deg)))
         self._cos_img = float(np.cos(self._lam_img))
         self._duration = cfg.episode_duration_s
         self._precompute_orbit_windows()
@@ -201,7 +206,7 @@ class VectorConstellation:
         """Ground-station and eclipse windows depend only on the orbits: compute them once."""
         cfg, n = self.config, self.n
         stations = station_unit_vectors(cfg)[None]
-        lam_gs = central_angle_rad(self.orbits.a_m[0], np.deg2rad(cfg.station_min_elevation_deg))
+        lam_gs = central_angle_rad(self._radius[0], np.deg2rad(cfg.station_min_elevation_deg))
         gs = point_windows(self._params, stations, np.zeros(n, dtype=np.int64), float(np.cos(lam_gs)),
                            0.0, self._duration)
         self.gs_open, self.gs_close, _, _ = pack_windows(gs, n, sort_by="open", merge_overlaps=True)
@@ -447,7 +452,7 @@ class VectorConstellation:
 
     def _boresight(self, geo: _Geometry, mode: np.ndarray, tgt_ecef: np.ndarray) -> np.ndarray:
         """Imager boresight direction (not normalised), (3, B, N), for the given modes and targets."""
-        r = geo.r_hat * self.orbits.a_m
+        r = geo.r_hat * self._radius
         tgt_dir = ecef_to_eci_components(tgt_ecef, geo.theta) * R_EARTH_M - r
         return np.where(mode == NADIR, -r, np.where(mode == TARGET, tgt_dir, -geo.sun))
 

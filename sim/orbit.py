@@ -8,6 +8,11 @@ and the argument of latitude advances at u_dot = omega_dot + M_dot.
 
 Position from (u, RAAN, i) (Vallado Eq. 2-98 with e = 0). The Earth-fixed (ECEF) direction
 uses L = RAAN - GMST in place of RAAN: a rotation about z by the sidereal angle.
+
+The elements are *mean* elements (:mod:`sim.mean_elements` converts a scenario's osculating
+ones): the rates above come from the mean semi-major axis, the position lies on the mean
+orbital radius, a [1 - 3/4 J2 (R/a)^2 (3 cos^2 i - 1)], the orbit average of the first-order
+J2 radius (Schaub & Junkins 2018, App. F, at e = 0), which differs from a by up to 5 km.
 """
 
 from __future__ import annotations
@@ -37,7 +42,10 @@ def j2_rates(a_m: np.ndarray, inc_rad: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 @dataclass(frozen=True)
 class CircularOrbits:
-    """Orbit parameters of R satellites (arrays of shape (R,)), angles in rad, times in s."""
+    """Orbit parameters of R satellites (arrays of shape (R,)), angles in rad, times in s.
+
+    ``a_m`` is the (mean) semi-major axis: it sets the rates; positions use :attr:`radius_m`.
+    """
 
     a_m: np.ndarray
     inc_rad: np.ndarray
@@ -54,6 +62,12 @@ class CircularOrbits:
         return j2_rates(self.a_m, self.inc_rad)[1]
 
     @property
+    def radius_m(self) -> np.ndarray:
+        """Mean orbital radius a [1 - 3/4 J2 (R/a)^2 (3 cos^2 i - 1)] [m] of the mean circular orbit."""
+        k = J2_EARTH * (R_EARTH_M / np.asarray(self.a_m)) ** 2
+        return self.a_m * (1.0 - 0.75 * k * (3.0 * np.cos(self.inc_rad) ** 2 - 1.0))
+
+    @property
     def period_s(self) -> np.ndarray:
         """Keplerian period 2 pi sqrt(a^3 / mu) [s]."""
         return 2 * np.pi / mean_motion(self.a_m)
@@ -65,7 +79,7 @@ class CircularOrbits:
     def params(self) -> OrbitParams:
         raan_dot, u_dot = j2_rates(self.a_m, self.inc_rad)
         return OrbitParams(
-            a=self.a_m, ci=np.cos(self.inc_rad), si=np.sin(self.inc_rad),
+            a=self.radius_m, ci=np.cos(self.inc_rad), si=np.sin(self.inc_rad),
             u0=self.u0_rad, ud=u_dot, raan0=self.raan0_rad, raan_d=raan_dot,
             l0=self.raan0_rad - self.theta0_rad, ld=raan_dot - OMEGA_EARTH_RAD_S,
         )
@@ -75,7 +89,7 @@ class CircularOrbits:
 class OrbitParams:
     """Precomputed per-satellite constants; arrays broadcast against the time arrays given."""
 
-    a: np.ndarray
+    a: np.ndarray  # orbital radius [m] (CircularOrbits.radius_m)
     ci: np.ndarray
     si: np.ndarray
     u0: np.ndarray
@@ -143,8 +157,14 @@ class CommonRateStates:
         self.cn0, self.sn0 = np.cos(p.raan0), np.sin(p.raan0)
 
     @staticmethod
-    def applies(p: OrbitParams) -> bool:
-        return bool(np.ptp(p.ud) == 0 and np.ptp(p.raan_d) == 0)
+    def applies(p: OrbitParams, duration_s: float = 0.0, tolerance_rad: float = 1e-6) -> bool:
+        """True when the rates differ by so little that over ``duration_s`` the angles drift apart
+        by at most ``tolerance_rad`` (1e-6 rad: 7 m at 500 km, three orders below the model's
+        error against Basilisk); the first satellite's rates are then used for all. A cluster train
+        started on one osculating circle has mean semi-major axes a few centimetres apart."""
+        spread = max(float(np.ptp(p.ud)), float(np.ptp(p.raan_d))) * max(duration_s, 0.0)
+        exact = np.ptp(p.ud) == 0 and np.ptp(p.raan_d) == 0
+        return bool(exact or spread <= tolerance_rad)
 
     def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States at times t (B, 1) for every satellite: (3, B, N) each."""

@@ -35,7 +35,7 @@ def test_adapter_observation_matches_ours_at_reset():
 
     cfg = get_scenario("cluster").model_copy(update={"num_targets": 300})
     ours = VectorConstellation(cfg, num_envs=1, seed=2, autoreset=False)
-    bsk = build_env(cfg, ours.orbits)
+    bsk = build_env(cfg, ours.orbits_j2000)
     bsk.reset(EpisodeDraw.from_sim(ours, 0, seed=2))
     tel = stack_telemetry([satellite_telemetry(s, bsk.env, cfg.k) for s in bsk.satellites])
     mine = ours.telemetry()
@@ -45,7 +45,14 @@ def test_adapter_observation_matches_ours_at_reset():
     r0 = np.array([s.dynamics.r_BN_N for s in bsk.satellites])
     from sim.orbit import eci_state
 
-    assert np.abs(r0 - eci_state(ours._params, np.zeros(1))[0]).max() < 1.0  # metres
+    # BSK-RL starts on the scenario's osculating circle (on J2000 axes) ...
+    osc = ours.orbits_j2000
+    r_hat = eci_state(osc.params(), np.zeros(1))[0]
+    r_osc = r_hat / np.linalg.norm(r_hat, axis=-1, keepdims=True) * osc.a_m[:, None]
+    assert np.abs(r0 - r_osc).max() < 1.0  # metres
+    # ... which our mean orbit (pole frame -> J2000) follows within the short-period terms
+    r_mean = eci_state(ours._params, np.zeros(1))[0] @ ours.pole_frame
+    assert 0.1 < np.linalg.norm(r0 - r_mean, axis=-1).max() / 1e3 < 10.0  # km
     # the same upcoming targets (ids; a window straddling t = 0 may shift the list by one, BSK-RL
     # starts its windows at 0) and, per id, window closes within tens of seconds
     found, close_err = [], []
@@ -77,3 +84,25 @@ def test_short_transfer_greedy_single():
     r = rows[0]
     ours, bsk = r["ours"]["return"][0], r["bsk"]["return"][0]
     assert bsk > 0 and abs(ours - bsk) <= 0.25 * bsk
+
+
+def test_short_period_terms_match_basilisk_clmeanoscmap():
+    # Basilisk's orbitalMotion.clMeanOscMap is Schaub & Junkins App. F, the source of sim.mean_elements
+    import math
+
+    from Basilisk.utilities import orbitalMotion as om
+
+    from sim.constants import J2_EARTH, R_EARTH_M
+    from sim.mean_elements import osculating_to_mean
+
+    for inc in (20.0, 50.0, 63.0, 97.4):
+        for u in (0.0, 30.0, 77.0, 225.0):
+            oe, mean = om.ClassicElements(), om.ClassicElements()
+            oe.a, oe.e, oe.i, oe.Omega, oe.omega, oe.f = R_EARTH_M + 500e3, 1e-12, math.radians(inc), 0.3, 0.0, \
+                math.radians(u)
+            om.clMeanOscMap(R_EARTH_M, J2_EARTH, oe, mean, -1)
+            a, i, node, arg = osculating_to_mean(oe.a, oe.i, oe.Omega, oe.f)
+            u_bsk = mean.omega + om.E2M(om.f2E(mean.f, mean.e), mean.e)
+            assert abs(a - mean.a) < 1e-3 and abs(i - mean.i) < 1e-6
+            assert abs(math.remainder(node - mean.Omega, 2 * math.pi)) < 1e-6
+            assert abs(math.remainder(arg - u_bsk, 2 * math.pi)) < 1e-6

@@ -27,8 +27,11 @@ def test_period_matches_kepler():
     p = orb.params()
     r0, _ = eci_state(p, np.array([0.0]))
     r1, _ = eci_state(p, np.array([2 * math.pi / p.ud[0]]))
-    assert np.linalg.norm(r0) == pytest.approx(A)
-    moved = math.acos(np.clip(np.dot(r0[0], r1[0]) / A**2, -1, 1))
+    # on the mean orbital radius a (1 - 3/4 J2 (R/a)^2 (3 cos^2 i - 1)): 1150 m below a at 50 deg
+    radius = A * (1 - 0.75 * J2_EARTH * (R_EARTH_M / A) ** 2 * (3 * math.cos(math.radians(50)) ** 2 - 1))
+    assert np.linalg.norm(r0) == pytest.approx(radius, abs=1e-6)
+    assert A - radius == pytest.approx(1150.3, abs=0.1)
+    moved = math.acos(np.clip(np.dot(r0[0], r1[0]) / radius**2, -1, 1))
     # only the node has drifted over the nodal period (J2): at most |RAAN_dot| * T
     assert moved <= abs(p.raan_d[0]) * 2 * math.pi / p.ud[0] * 1.001
 
@@ -63,9 +66,11 @@ def test_eclipse_fraction_beta_zero():
     durations = w.close_s - w.open_s
     keplerian = math.asin(R_EARTH_M / A) / math.pi * orb.period_s[0]  # cylindrical shadow
     assert keplerian == pytest.approx(2145, abs=5)  # sim-notes
-    # the satellite sweeps the shadow's 2 asin(R/a) at its J2 rate u_dot, minus the Sun's motion
+    # the satellite sweeps the shadow's 2 asin(R/r) at its J2 rate u_dot, minus the Sun's motion, on
+    # its mean orbital radius r (9.6 km below the mean semi-major axis for an equatorial orbit)
     sun_rate = 2 * math.pi / (365.25 * 86400)
-    expected = 2 * math.asin(R_EARTH_M / A) / (orb.params().ud[0] - sun_rate)
+    assert A - orb.radius_m[0] == pytest.approx(1.5 * J2_EARTH * R_EARTH_M**2 / A, rel=1e-9)
+    expected = 2 * math.asin(R_EARTH_M / orb.radius_m[0]) / (orb.params().ud[0] - sun_rate)
     full = durations[(w.open_s > 0) & (w.close_s < 3 * 5677.0)]
     assert full.size >= 2
     np.testing.assert_allclose(full, expected, rtol=2e-3)
@@ -169,6 +174,8 @@ def test_rotating_orbit_elements_keeps_the_physical_orbit():
     new = rotate_orbits(orb, frame, 1.0)
     r0, v0 = eci_state(orb.params(), np.zeros((3, 1)))
     r1, v1 = eci_state(new.params(), np.zeros((3, 1)))
-    np.testing.assert_allclose(r1[:, 0], r0[:, 0] @ frame.T, atol=1e-6)  # metres
+    unit = lambda r: r / np.linalg.norm(r, axis=-1, keepdims=True)  # noqa: E731
+    np.testing.assert_allclose(unit(r1[:, 0]), unit(r0[:, 0]) @ frame.T, atol=1e-12)  # (radius: from i)
     np.testing.assert_allclose(v1[:, 0], v0[:, 0] @ frame.T, atol=1e-9)
+    np.testing.assert_array_equal(new.a_m, orb.a_m)
     assert abs(math.degrees(new.inc_rad[0]) - 50.0) < 0.14  # tilted by at most the pole offset
