@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import math
 import tomllib
+from datetime import datetime
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from interfaces.errors import EomarlError
 
@@ -27,7 +28,20 @@ class ConfigError(EomarlError, ValueError):
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    # allow_inf_nan=False: NaN and +-inf are refused in every float field ("Input should be a
+    # finite number"), also where TOML spells them ``nan`` / ``inf``
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False)
+
+
+Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
+PositiveFloat = Annotated[float, Field(gt=0.0)]
+
+
+def _check_range(value: tuple[float, float], name: str) -> tuple[float, float]:
+    lo, hi = value
+    if lo > hi:
+        raise ValueError(f"{name} must be (low, high) with low <= high, got {value}")
+    return value
 
 
 class SatelliteConfig(_Strict):
@@ -55,7 +69,8 @@ class SatelliteConfig(_Strict):
     downlink_rate_bps: float = Field(4.3e6, gt=0, description="transmitter baud rate [bit/s]")
     wheel_limit_rpm: float = Field(6000.0, gt=0, description="failure speed of any wheel [rpm]")
     wheel_spin_inertia_kg_m2: float = Field(0.0796, gt=0, description="HR16 wheel spin inertia")
-    inertia_kg_m2: tuple[float, float, float] = (82.1, 98.4, 121.0)
+    inertia_kg_m2: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = Field(
+        (82.1, 98.4, 121.0), description="principal moments of inertia [kg m^2]")
     slew_rate_rad_s: float = Field(0.0524, gt=0, description="max body rate while slewing [rad/s]")
     slew_accel_rad_s2: float = Field(1.65e-3, gt=0, description="wheel torque 0.2 N m / 121 kg m^2 [rad/s^2]")
     settle_time_s: float = Field(5.0, ge=0, description="attitude settling after a slew [s]")
@@ -120,6 +135,9 @@ class ConstellationConfig(_Strict):
             raise ValueError("walker: num_satellites must be a multiple of walker_planes")
         if self.kind == "explicit" and len(self.elements) != self.num_satellites:
             raise ValueError("explicit: give one OrbitElements per satellite")
+        if self.kind == "walker" and self.walker_phasing >= self.walker_planes:
+            raise ValueError(f"walker: walker_phasing must be in 0 .. walker_planes - 1 = {self.walker_planes - 1} "
+                             f"(Walker i: t/p/f), got {self.walker_phasing}")
         return self
 
 
@@ -131,9 +149,14 @@ class RandomizationConfig(_Strict):
     wheel_speeds: bool = False
     wheel_speed_range_rpm: float = Field(3000.0, ge=0)
     battery: bool = False
-    battery_range: tuple[float, float] = (0.4, 0.8)
+    battery_range: tuple[Fraction, Fraction] = Field((0.4, 0.8), description="initial charge, fraction of capacity")
     storage: bool = False
-    storage_range: tuple[float, float] = (0.2, 0.8)
+    storage_range: tuple[Fraction, Fraction] = Field((0.2, 0.8), description="initial fill, fraction of capacity")
+
+    @field_validator("battery_range", "storage_range")
+    @classmethod
+    def _ordered(cls, value: tuple[float, float], info) -> tuple[float, float]:
+        return _check_range(value, info.field_name)
 
 
 class TargetSite(_Strict):
@@ -177,9 +200,19 @@ class ScenarioConfig(_Strict):
     max_step_duration_s: float = Field(600.0, gt=0)
     event_time_step_s: float = Field(
         1.0, ge=0, description="events happen on this tick, like Basilisk's 1 s integration step (0: continuous)")
-    failure_penalty: float = -100.0
+    failure_penalty: float = Field(-100.0, le=0, description="reward when a satellite fails (a penalty: <= 0)")
     team_terminates_on_failure: bool = True
     epoch_utc: str = "2024-07-01T00:00:00"
+
+    @field_validator("epoch_utc")
+    @classmethod
+    def _iso_epoch(cls, value: str) -> str:
+        try:
+            datetime.fromisoformat(value)
+        except ValueError:
+            raise ValueError(f"epoch_utc must be an ISO-8601 UTC time such as 2024-07-01T00:00:00, got {value!r}") \
+                from None
+        return value
 
     @model_validator(mode="after")
     def _check(self) -> ScenarioConfig:
@@ -191,7 +224,8 @@ class ScenarioConfig(_Strict):
                 SatelliteConfig.model_validate({**self.satellite.model_dump(), **ov})
             except ValidationError as exc:
                 first = exc.errors()[0]
-                raise ValueError(f"satellite_overrides[{i}]: {first['msg']} ({first['loc']})") from None
+                field = ".".join(str(p) for p in first["loc"])
+                raise ValueError(f"satellite_overrides[{i}].{field}: {first['msg']}") from None
         if self.observation == "paper18" and self.k != 4:
             raise ValueError("observation 'paper18' needs k = 4")
         if self.targets and self.num_targets != len(self.targets):
@@ -199,6 +233,14 @@ class ScenarioConfig(_Strict):
                              "(leave num_targets out to use the file's count)")
         if not isinstance(self.stations, str) and not self.stations:
             raise ValueError("stations: give at least one ground station, or 'bsk' for the default network")
+        rnd = self.randomization
+        limit = min(s.wheel_limit_rpm for s in self.satellites())
+        if rnd.wheel_speeds and rnd.wheel_speed_range_rpm >= limit:
+            raise ValueError(f"randomization.wheel_speed_range_rpm ({rnd.wheel_speed_range_rpm:g} rpm) must be below "
+                             f"satellite.wheel_limit_rpm ({limit:g} rpm): every episode would start failed")
+        if self.fixed_action_duration_s > self.max_step_duration_s:
+            raise ValueError(f"fixed_action_duration_s ({self.fixed_action_duration_s:g} s) must not exceed "
+                             f"max_step_duration_s ({self.max_step_duration_s:g} s)")
         return self
 
     @model_validator(mode="before")
@@ -225,8 +267,8 @@ def validate_config(data: dict) -> ScenarioConfig:
     try:
         return ScenarioConfig.model_validate(data)
     except ValidationError as exc:
-        lines = [f"  {'.'.join(str(p) for p in e['loc']) or '<root>'}: {e['msg']}" for e in exc.errors()]
-        raise ConfigError("invalid scenario config:\n" + "\n".join(lines)) from None
+        problems = [f"{'.'.join(str(p) for p in e['loc']) or 'scenario'}: {e['msg']}" for e in exc.errors()]
+        raise ConfigError("invalid scenario config: " + "; ".join(problems)) from None
 
 
 def load_config_file(path: str | Path) -> ScenarioConfig:
