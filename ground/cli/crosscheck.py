@@ -121,6 +121,32 @@ def transfer_command(
     console.print("wrote " + ", ".join(str(p) for p in paths))
 
 
+@crosscheck_app.command("table")
+@_friendly
+def table_command(
+    scenario: list[str] = typer.Option(None, "--scenario", help="preset name (repeatable; default: every paper "
+                                       "scenario)"),
+    policy: list[str] = typer.Option(None, "--policy", help="random | greedy (repeatable; default both)"),
+    episodes: int = typer.Option(5, min=1, help="episodes per row"),
+    seed: int = typer.Option(0, help="first episode seed"),
+    refresh_ours: bool = typer.Option(False, "--refresh-ours",
+                                      help="recompute only our simulator's side of the rows there (no Basilisk)"),
+    out: Path = typer.Option(Path("results/crosscheck"), help="output folder (transfer_table.json|md)"),
+) -> None:
+    """The transfer table over every paper scenario; resumes (rows already there are skipped)."""
+    from ground.crosscheck.table import DEFAULT_POLICIES, TABLE_MD, run_table
+    from ground.crosscheck.table import refresh_ours as refresh
+
+    say = lambda msg: console.print("  " + msg, highlight=False)  # noqa: E731
+    if refresh_ours:
+        refresh(out, progress=say)
+    else:
+        _require_bsk()
+        run_table(out, scenarios=scenario or None, policies=policy or DEFAULT_POLICIES, episodes=episodes,
+                  seed=seed, meta=_meta(), progress=say)
+    console.print((out / TABLE_MD).read_text() if (out / TABLE_MD).exists() else "no rows")
+
+
 @crosscheck_app.command("report")
 @_friendly
 def report_command(out: Path = typer.Option(Path("results/crosscheck"), help="results folder")) -> None:

@@ -92,8 +92,12 @@ def run_bsk(bsk, policy: PolicyFn, k: int, spec) -> dict[str, float]:
 
 
 def run_transfer(scenario: str, policies: list[str], episodes: int, seed: int = 0, bundle: Path | None = None,
-                 progress: Callable[[str], None] | None = None) -> list[dict]:
-    """Rows {scenario, policy, episodes, seed, ours: {stat: [per episode]}, bsk: {...}, wall_s}."""
+                 progress: Callable[[str], None] | None = None,
+                 on_row: Callable[[dict], None] | None = None) -> list[dict]:
+    """Rows {scenario, policy, episodes, seed, ours: {stat: [per episode]}, bsk: {...}, wall_s}.
+
+    ``on_row`` is called with each row as soon as it is complete (to save it before the next).
+    """
     from ground.crosscheck.bsk_env import EpisodeDraw, build_env
     from sim.core import VectorConstellation
 
@@ -125,4 +129,6 @@ def run_transfer(scenario: str, policies: list[str], episodes: int, seed: int = 
                 progress(f"{cfg.name} {row['policy']} episode {e + 1}/{episodes}: return ours {res_o['return']:.1f}"
                          f" / BSK {res_b['return']:.1f} ({t2 - t1:.0f} s in BSK-RL)")
         rows.append(row)
+        if on_row is not None:
+            on_row(row)
     return rows
