@@ -77,7 +77,7 @@ import onnxruntime as ort
 
 from interfaces.actions import action_names
 from interfaces.errors import EomarlError, SpecError
-from interfaces.observation import ObservationSpec, get_spec
+from interfaces.observation import ObservationSpec, get_spec, global_state
 
 BUNDLE_FORMAT = "eomarl-policy-bundle"
 FORMAT_VERSION = 1
@@ -601,7 +601,7 @@ class JointFlightPolicy(_Policy):
         if not mask.any(axis=-1).all():
             raise PolicyInputError(f"action mask allows no action for satellites "
                                    f"{np.flatnonzero(~mask.any(axis=-1)).tolist()}")
-        action, logits = self.run_batch(obs.reshape(1, -1), mask[None])
+        action, logits = self.run_batch(global_state(obs[None]), mask[None])
         return action[0], logits[0]
 
 

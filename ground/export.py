@@ -52,7 +52,7 @@ import torch.nn as nn
 from flight import policy as flight_policy
 from interfaces.actions import Action, action_names
 from interfaces.errors import EomarlError
-from interfaces.observation import ObservationSpec, get_spec
+from interfaces.observation import ObservationSpec, get_spec, global_state
 
 OPSET = 18
 """Pinned ONNX opset of every exported graph."""
@@ -256,7 +256,7 @@ def torch_logits(policy: PolicyLike, obs: np.ndarray, mask: np.ndarray) -> np.nd
     mask_t = torch.as_tensor(np.ascontiguousarray(mask, dtype=bool))
     with torch.inference_mode():
         if policy.centralised:
-            out = policy.actors[0](obs_t.reshape(obs_t.shape[0], -1), mask_t)
+            out = policy.actors[0](global_state(obs_t), mask_t)
         else:
             out = torch.stack([a(obs_t[:, i], mask_t[:, i]) for i, a in enumerate(policy.actors)], dim=1)
     return out.numpy()
@@ -395,8 +395,8 @@ def export_policy(policy: PolicyLike, out: str | Path, *, source_run: str = "", 
                   "eomarl.centralised": str(bool(policy.centralised)).lower()}
         ex = slice(0, min(3, len(obs)))  # batch of 3 in the example: the exporter specialises batch 0/1
         if policy.centralised:
-            jobs = [(JOINT_FILE, satellites, policy.actors[0], torch.from_numpy(obs[ex].reshape(-1, n * spec.obs_dim)),
-                     torch.from_numpy(mask[ex]), obs.reshape(len(obs), -1), mask, reference)]
+            jobs = [(JOINT_FILE, satellites, policy.actors[0], torch.from_numpy(global_state(obs[ex])),
+                     torch.from_numpy(mask[ex]), global_state(obs), mask, reference)]
         else:
             jobs = [(sat_file(i), [i], policy.actors[i], torch.from_numpy(obs[ex, i]), torch.from_numpy(mask[ex, i]),
                      obs[:, i], mask[:, i], reference[:, i]) for i in satellites]

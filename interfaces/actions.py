@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import enum
 
+import numpy as np
+
 DEFAULT_K = 4
 """Number of upcoming target opportunities a satellite can choose from (paper: 4)."""
 
@@ -48,3 +50,15 @@ def action_names(k: int = DEFAULT_K) -> list[str]:
 def is_capture(action: int, k: int = DEFAULT_K) -> bool:
     """True when ``action`` is one of the K capture slots."""
     return 0 <= int(action) < k
+
+
+def capture_slot(actions: np.ndarray, k: int = DEFAULT_K) -> np.ndarray:
+    """Capture slot 0..K-1 of each action (vectorised); -1 where the action is not a capture."""
+    actions = np.asarray(actions)
+    return np.where(actions < k, actions, -1)
+
+
+def non_capture_action(actions: np.ndarray, k: int = DEFAULT_K) -> np.ndarray:
+    """:class:`Action` value (DOWNLINK 0, DESATURATE 1, CHARGE 2) of each action; -1 for captures."""
+    actions = np.asarray(actions)
+    return np.where(actions >= k, actions - k, -1)

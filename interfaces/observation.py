@@ -243,6 +243,11 @@ def action_mask(tel: SatelliteTelemetry) -> np.ndarray:
 
 
 def global_state(obs: np.ndarray) -> np.ndarray:
-    """Centralised-critic state from local observations (..., N, obs_dim) -> (..., N * obs_dim)."""
-    obs = np.asarray(obs)
+    """Centralised-critic state from local observations (..., N, obs_dim) -> (..., N * obs_dim).
+
+    The one definition of the joint state (the satellites' observations concatenated in order);
+    anything with ``reshape`` and ``shape`` (numpy arrays, torch tensors) keeps its type.
+    """
+    if not hasattr(obs, "reshape"):
+        obs = np.asarray(obs)
     return obs.reshape(*obs.shape[:-2], obs.shape[-2] * obs.shape[-1])

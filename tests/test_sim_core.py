@@ -7,7 +7,7 @@ from interfaces.actions import Action
 from interfaces.baselines import random_actions
 from sim import VectorConstellation, get_scenario
 from sim.access import shadow_function
-from sim.core import _next_window
+from sim.opportunities import next_window as _next_window
 
 K = 4
 DOWNLINK, DESAT, CHARGE = (a.index(K) for a in Action)

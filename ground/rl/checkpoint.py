@@ -54,6 +54,7 @@ import torch
 import torch.nn as nn
 
 from interfaces.errors import EomarlError
+from interfaces.observation import global_state
 
 FORMAT = "eomarl-ground-checkpoint"
 VERSION = 2
@@ -200,7 +201,7 @@ class LoadedPolicy:
                 f"policy expects observations (B, {self.num_satellites}, {self.obs_dim}), got {tuple(obs_t.shape)}"
             )
         if self.centralised:
-            return self.actors[0](obs_t.reshape(obs_t.shape[0], -1), mask_t)
+            return self.actors[0](global_state(obs_t), mask_t)
         return torch.stack([actor(obs_t[:, i], mask_t[:, i]) for i, actor in enumerate(self.actors)], dim=1)
 
     def act(

@@ -31,6 +31,7 @@ from ground.rl.algos import EnvDims, OnPolicyAlgorithm, build
 from ground.rl.config import TrainConfig, resolve, validate
 from ground.rl.device import resolve_device
 from ground.rl.logger import RunLogger, hparams_of
+from interfaces.observation import global_state
 from sim import ScenarioConfig, VectorConstellation, get_scenario, validate_config
 from sim.config import GB_TO_BITS, ConfigError
 
@@ -174,13 +175,13 @@ class Trainer:
     @torch.no_grad()
     def collect(self) -> tuple[core.RolloutBuffer, list[Episode]]:
         """Step the B envs T times with the current policy; returns the buffer and finished episodes."""
-        buf, algo, b = self.buffer, self.algo, self.cfg.num_envs
+        buf, algo = self.buffer, self.algo
         finished: list[Episode] = []
         final_values = torch.zeros_like(buf.values)
         for t in range(buf.steps):
             obs = self._tensor(self.obs)
             mask = self._tensor(self.mask)
-            state = obs.reshape(b, -1)  # interfaces.observation.global_state
+            state = global_state(obs)
             actions, logp, values = algo.act(obs, state, mask, self.generator)
             next_obs, reward, terminated, truncated, info = self.env.step(actions.cpu().numpy())
             buf.obs[t], buf.state[t], buf.mask[t] = obs, state, mask
@@ -207,7 +208,7 @@ class Trainer:
             self.obs, self.mask = next_obs, info["action_mask"]
         last = self._tensor(self.obs)
         buf.next_values[:-1] = buf.values[1:]
-        buf.next_values[-1] = algo.values(last, last.reshape(b, -1))
+        buf.next_values[-1] = algo.values(last, global_state(last))
         buf.next_values[buf.truncated] = final_values[buf.truncated]
         return buf, finished
 

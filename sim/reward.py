@@ -1,0 +1,61 @@
+"""Step phase: reward and episode statistics.
+
+Team reward (shared): the priority of each target imaged for the first time by any satellite
+of the env (n satellites imaging it in the same step share it, p/n each), plus
+``failure_penalty`` for each satellite that fails.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from sim.core import VectorConstellation
+
+STAT_KEYS = ("return", "unique_captures", "priority_captured", "captures", "downlinked_bits", "failures",
+             "steps", "invalid_actions", "sim_time_s")
+"""Per-episode statistics every API reports (``info["episode"]``)."""
+
+
+@dataclass(frozen=True)
+class CaptureReward:
+    """This step's captures, (B, N) each (``same_target``: (B, N, N))."""
+
+    first: np.ndarray  # a successful capture of a target nobody had imaged
+    same_target: np.ndarray  # [b, i, j]: satellites i and j captured the same new target
+    reward: np.ndarray  # each satellite's share of the priorities
+
+
+def capture_reward(env: VectorConstellation, success: np.ndarray) -> CaptureReward:
+    """Reward the successful captures and mark their targets imaged (by anyone, by the satellite)."""
+    tgt_flat = env._env_t_base + np.maximum(env.task_tgt, 0)
+    first = success & ~env.imaged_any.reshape(-1)[tgt_flat]
+    same_tgt = (env.task_tgt[:, :, None] == env.task_tgt[:, None, :]) & first[:, None, :]
+    sharers = np.maximum(same_tgt.sum(-1), 1)
+    prio = env.tgt_priority.reshape(-1)[tgt_flat]
+    reward = np.where(first, prio / sharers, 0.0)
+    # only successes write: a scatter of False from another satellite of the env must not undo them
+    env.imaged_any.reshape(-1)[tgt_flat[success]] = True
+    env.imaged_self.reshape(-1)[(env._sat_t_base + np.maximum(env.task_tgt, 0))[success]] = True
+    env._list_dirty |= success
+    return CaptureReward(first=first, same_target=same_tgt, reward=reward)
+
+
+def update_stats(stats: dict[str, np.ndarray], reward: np.ndarray, captures: CaptureReward, success: np.ndarray,
+                 downlinked: np.ndarray, n_failed: np.ndarray, invalid: np.ndarray, t: np.ndarray) -> None:
+    """Accumulate one step into the running episode statistics (B,) each."""
+    n = success.shape[1]
+    stats["return"] += reward
+    # a target shared by several satellites in one step is one unique capture
+    earlier = np.tril(np.ones((n, n), dtype=bool), -1)
+    stats["unique_captures"] += (captures.first & ~(captures.same_target & earlier).any(-1)).sum(1)
+    stats["priority_captured"] += captures.reward.sum(1)
+    stats["captures"] += success.sum(1)
+    stats["downlinked_bits"] += downlinked.sum(1)
+    stats["failures"] += n_failed
+    stats["steps"] += 1
+    stats["invalid_actions"] += invalid.sum(1)
+    stats["sim_time_s"] = t.copy()

@@ -1,0 +1,86 @@
+"""Constellation set-up: per-satellite constants (SI arrays) and the scenario's orbit elements."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.config import ScenarioConfig
+from sim.constants import R_EARTH_M
+from sim.orbit import CircularOrbits
+
+
+@dataclass(frozen=True)
+class SatelliteArrays:
+    """Per-satellite constants, shaped (N,) (or (N, 3)), SI units."""
+
+    battery_capacity_j: np.ndarray
+    storage_capacity_bits: np.ndarray
+    image_bits: np.ndarray
+    downlink_rate_bps: np.ndarray
+    wheel_limit_rad_s: np.ndarray
+    wheel_inertia: np.ndarray
+    inertia: np.ndarray  # (N, 3)
+    panel_peak_w: np.ndarray
+    idle_power_w: np.ndarray  # bus + every wheel's base load
+    kind_power_w: np.ndarray  # (N, 4): extra load per task kind
+    wheel_e2m: np.ndarray  # motor efficiency, electrical -> mechanical
+    wheel_m2e: np.ndarray  # braking recovery (0: none; < 0: braking costs like accelerating)
+    slew_rate: np.ndarray
+    slew_accel: np.ndarray
+    settle_s: np.ndarray
+    tolerance_rad: np.ndarray
+    desat_torque: np.ndarray
+
+    @classmethod
+    def from_config(cls, cfg: ScenarioConfig) -> SatelliteArrays:
+        sats = cfg.satellites()
+
+        def arr(f):
+            return np.array([f(s) for s in sats], dtype=np.float64)
+
+        return cls(
+            battery_capacity_j=arr(lambda s: s.battery_capacity_j),
+            storage_capacity_bits=arr(lambda s: s.storage_capacity_bits),
+            image_bits=arr(lambda s: s.image_bits),
+            downlink_rate_bps=arr(lambda s: s.downlink_rate_bps),
+            wheel_limit_rad_s=arr(lambda s: s.wheel_limit_rad_s),
+            wheel_inertia=arr(lambda s: s.wheel_spin_inertia_kg_m2),
+            inertia=np.array([s.inertia_kg_m2 for s in sats], dtype=np.float64),
+            panel_peak_w=arr(lambda s: s.panel_peak_power_w),
+            idle_power_w=arr(lambda s: s.base_power_w + 3 * s.wheel_base_power_w),
+            kind_power_w=np.array([[s.instrument_power_w, s.transmitter_power_w, s.desat_power_w, 0.0]
+                                   for s in sats], dtype=np.float64),
+            wheel_e2m=arr(lambda s: s.wheel_elec_to_mech_efficiency),
+            wheel_m2e=arr(lambda s: s.wheel_mech_to_elec_efficiency),
+            slew_rate=arr(lambda s: s.slew_rate_rad_s),
+            slew_accel=arr(lambda s: s.slew_accel_rad_s2),
+            settle_s=arr(lambda s: s.settle_time_s),
+            tolerance_rad=arr(lambda s: s.imaging_pointing_tolerance_rad),
+            desat_torque=arr(lambda s: s.desat_torque_n_m),
+        )
+
+
+def build_orbits(cfg: ScenarioConfig, theta0: float) -> CircularOrbits:
+    """Orbit elements of every satellite of the constellation (paper supplement Table 2)."""
+    c = cfg.constellation
+    n = c.num_satellites
+    a = np.full(n, R_EARTH_M + c.altitude_m)
+    inc = np.full(n, np.deg2rad(c.inclination_deg))
+    k = np.arange(n)
+    if c.kind in ("single", "cluster"):
+        raan = np.full(n, np.deg2rad(c.raan_deg))
+        u = np.deg2rad(c.arg_latitude_deg - k * c.cluster_spacing_deg)  # satellite k trails the leader
+    elif c.kind == "walker":  # i: t/p/f (Walker 1984)
+        per_plane = n // c.walker_planes
+        plane = k // per_plane
+        slot = k % per_plane
+        raan = np.deg2rad(c.raan_deg + plane * 360.0 / c.walker_planes)
+        u = np.deg2rad(c.arg_latitude_deg + slot * 360.0 / per_plane + plane * c.walker_phasing * 360.0 / n)
+    else:
+        a = np.array([R_EARTH_M + e.altitude_m for e in c.elements])
+        inc = np.deg2rad([e.inclination_deg for e in c.elements])
+        raan = np.deg2rad([e.raan_deg for e in c.elements])
+        u = np.deg2rad([e.arg_latitude_deg for e in c.elements])
+    return CircularOrbits(a, inc, np.asarray(raan, float), np.asarray(u, float), theta0)

@@ -1,0 +1,121 @@
+"""Step phase 1, tasks and slews: turn each satellite's action into a task, start new tasks.
+
+Re-selecting the task a satellite is already doing continues it; anything else starts a new
+one: a pointing mode (BSK-RL: capture points the imager at the target, downlink at nadir,
+charge and desaturate point the solar panel at the Sun), an eigen-axis slew to it
+(:mod:`sim.attitude`), its wheel motor energy (:mod:`sim.wheel_power`, paid when the slew
+starts) and the task's completion time: a capture when its image fires (after the slew brings
+the pointing error inside the tolerance, on the event tick, with room in storage) or its
+window closes; a fixed-duration action after ``fixed_action_duration_s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from interfaces.actions import Action, capture_slot, non_capture_action
+from sim.attitude import NADIR, SUN, TARGET, peak_slew_rate, rotation_angle_axis, slew_time_s
+from sim.vec3 import matvec
+from sim.wheel_power import path_energy_j
+
+if TYPE_CHECKING:
+    from sim.core import VectorConstellation
+
+CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3
+"""Task kinds (internal); CAPTURE covers every capture slot."""
+_KIND = {Action.DOWNLINK: DOWNLINK, Action.DESATURATE: DESATURATE, Action.CHARGE: CHARGE}
+TASK_OF_ACTION = np.array([_KIND[a] for a in sorted(Action)], dtype=np.int64)
+"""Task kind of each non-capture :class:`interfaces.actions.Action` (indexed by its value)."""
+
+
+@dataclass(frozen=True)
+class TaskStart:
+    """What later phases need from the start of this step's tasks, (B, N) each."""
+
+    invalid: np.ndarray  # a capture of an empty slot (charges instead)
+    slew_energy_j: np.ndarray  # wheel motor energy of the slews started now
+    slew_wheel_fail: np.ndarray  # a wheel would reach its limit during the slew
+
+
+def decode_actions(env: VectorConstellation, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                        np.ndarray, np.ndarray]:
+    """(task kind, target id or -1, capture window open, close [s], invalid) of actions (B, N)."""
+    b, n, k = env.num_envs, env.n, env.k
+    slot = capture_slot(act, k)
+    is_cap = slot >= 0
+    flat = env._bn + np.maximum(slot, 0) * (b * n)  # flat index into the (K, B, N) lists
+    cap_tgt = env._up_tgt.reshape(-1)[flat]
+    cap_open = env._up_open.reshape(-1)[flat]
+    cap_close = env._up_close.reshape(-1)[flat]
+    invalid = is_cap & (cap_tgt < 0)
+    kind = np.where(is_cap, CAPTURE, TASK_OF_ACTION[np.maximum(non_capture_action(act, k), 0)])
+    kind = np.where(invalid, CHARGE, kind)
+    tgt = np.where(kind == CAPTURE, cap_tgt, -1)
+    return kind, tgt, cap_open, cap_close, invalid
+
+
+def start_tasks(env: VectorConstellation, act: np.ndarray) -> TaskStart:
+    """Start the new tasks of this step at the env times (updates the task, mode and slew state)."""
+    sat, cfg = env.sat, env.config
+    t0 = env.t
+    kind, tgt, cap_open, cap_close, invalid = decode_actions(env, act)
+    is_capture = kind == CAPTURE
+    same = env.task_active & (kind == env.task_kind) & (tgt == env.task_tgt)
+    new = env.alive & ~same
+
+    # pointing mode and slew
+    c_now = env._att  # computed when time last moved (same t0)
+    new_mode = np.where(is_capture, TARGET, np.where(kind == DOWNLINK, NADIR, SUN))
+    new_mode_tgt = np.where(is_capture, tgt, env.mode_tgt)
+    new_ecef = env._target_ecef(new_mode_tgt)
+    c_new = env._frames(new_mode, new_ecef)
+    theta, axis = rotation_angle_axis(c_now, c_new)
+    repoint = new & ((new_mode != env.mode) | (new_mode_tgt != env.mode_tgt) | (theta > 1e-9))
+    theta = np.where(repoint, theta, 0.0)
+    dur = np.where(theta > 1e-9, slew_time_s(theta, sat.slew_rate, sat.slew_accel) + sat.settle_s, 0.0)
+    peak = peak_slew_rate(theta, sat.slew_rate, sat.slew_accel)
+    # slew start: the stored momentum seen in the old and new body frames plus the slew's I*omega
+    h_rate = env._inertia * (peak * axis)
+    jw = sat.wheel_inertia
+    h_now, h_new = matvec(c_now, env._h), matvec(c_new, env._h)
+    spin_start, spin_end = (h_now - h_rate) / jw, (h_new - h_rate) / jw
+    w_start = np.abs(spin_start).max(0)
+    w_end = np.abs(spin_end).max(0)
+    slew_wheel_fail = repoint & (np.maximum(w_start, w_end) >= sat.wheel_limit_rad_s)
+    # wheel motor energy of the slew (sim.wheel_power), charged when it starts: settled -> spun up
+    # with the slew rate -> same rate at the new attitude -> settled at the new attitude
+    slew_energy = np.where(repoint, path_energy_j([h_now / jw, spin_start, spin_end, h_new / jw], jw,
+                                                  sat.wheel_e2m, sat.wheel_m2e), 0.0)
+    env._wheel_ref = np.where(repoint, h_new / jw, env._wheel_ref)
+
+    env._c0 = np.where(repoint, c_now, env._c0)
+    env.slew_start = np.where(repoint, t0[:, None], env.slew_start)
+    env.slew_dur = np.where(repoint, dur, env.slew_dur)
+    env.slew_rate_peak = np.where(repoint, peak, env.slew_rate_peak)
+    env._axis = np.where(repoint, axis, env._axis)
+    env.mode = np.where(new, new_mode, env.mode)
+    env.mode_tgt = np.where(new, new_mode_tgt, env.mode_tgt)
+    env._mode_ecef = np.where(new, new_ecef, env._mode_ecef)
+
+    # completion times
+    beyond_tol = theta - sat.tolerance_rad
+    ready = t0[:, None] + np.where(
+        beyond_tol > 0, slew_time_s(beyond_tol, sat.slew_rate, sat.slew_accel) + sat.settle_s, 0.0)
+    # an image takes at least one tick (Basilisk checks the imaging event after the action is
+    # set), and with no room for it the imager keeps trying until the window closes (BSK-RL)
+    ready = np.maximum(ready, t0[:, None] + cfg.event_time_step_s)
+    image_t = env._on_tick(np.maximum(ready, cap_open))
+    no_room = env.storage_bits + sat.image_bits > sat.storage_capacity_bits
+    image_t = np.where(no_room, np.inf, image_t)
+    cap_done_t = np.where(image_t <= cap_close, image_t, env._on_tick(cap_close))
+    fixed_done_t = t0[:, None] + cfg.fixed_action_duration_s
+    env.task_done_t = np.where(new, np.where(is_capture, cap_done_t, fixed_done_t), env.task_done_t)
+    env.task_image_t = np.where(new, np.where(is_capture, image_t, np.inf), env.task_image_t)
+    env.task_close_t = np.where(new, np.where(is_capture, cap_close, np.inf), env.task_close_t)
+    env.task_kind = np.where(new, kind, env.task_kind)
+    env.task_tgt = np.where(new, tgt, env.task_tgt)
+    env.task_active = env.task_active | new
+    return TaskStart(invalid=invalid, slew_energy_j=slew_energy, slew_wheel_fail=slew_wheel_fail)

@@ -1,0 +1,48 @@
+"""Step phase: reaction wheels. Disturbance and desaturation move the stored momentum; the
+momentum the wheels exchange costs motor energy (:mod:`sim.wheel_power`, Basilisk's
+ReactionWheelPower as BSK-RL configures it).
+
+The total angular momentum H (inertial) gains the constant disturbance torque and, while
+desaturating, loses ``desat_torque`` along -H. The settled wheel speeds (H in the pointing
+frame over the spin inertia) are followed from where they were last paid to, which prices the
+momentum that tracking, disturbance and desaturation move between the wheels.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sim.tasking import DESATURATE
+from sim.vec3 import matvec, norm
+from sim.wheel_power import kinetic_energy_j, motor_energy_j
+
+if TYPE_CHECKING:
+    from sim.core import VectorConstellation
+
+
+def apply_torques(env: VectorConstellation, alive: np.ndarray, dt: np.ndarray) -> None:
+    """Add the disturbance torque over dt (B, 1) [s] and remove the desaturation impulse."""
+    sat = env.sat
+    env._h = env._h + env._torque * dt
+    desat_time = np.where(alive & (env.task_kind == DESATURATE), dt, 0.0)
+    h_norm = norm(env._h)
+    scale = np.where(h_norm > 0, np.maximum(0.0, 1.0 - sat.desat_torque * desat_time / np.maximum(h_norm, 1e-300)),
+                     1.0)
+    env._h = env._h * scale
+
+
+def tracking_energy_j(env: VectorConstellation) -> np.ndarray:
+    """Motor energy [J] of moving the settled wheel speeds from where they were paid to, to now."""
+    sat = env.sat
+    settled = matvec(env._att_settled, env._h) / sat.wheel_inertia
+    energy = motor_energy_j(kinetic_energy_j(env._wheel_ref, sat.wheel_inertia),
+                            kinetic_energy_j(settled, sat.wheel_inertia), sat.wheel_e2m, sat.wheel_m2e)
+    env._wheel_ref = settled
+    return energy
+
+
+def over_limit(env: VectorConstellation, alive: np.ndarray) -> np.ndarray:
+    """Live satellites with any wheel at or past its speed limit (a failure), (B, N)."""
+    return alive & (np.abs(env._wheel).max(0) >= env.sat.wheel_limit_rad_s)

@@ -1,0 +1,45 @@
+"""The step's phase modules: action decoding, storage/power interval maths, the core's size budget."""
+
+from pathlib import Path
+
+import numpy as np
+
+from interfaces.actions import Action, capture_slot, non_capture_action
+from sim.core import VectorConstellation
+from sim.power import sunlit_s
+from sim.storage import overlap_s
+from sim.tasking import CAPTURE, CHARGE, DESATURATE, DOWNLINK, decode_actions
+
+
+def test_action_helpers_split_the_layout():
+    k = 4
+    acts = np.arange(k + 3)
+    np.testing.assert_array_equal(capture_slot(acts, k), [0, 1, 2, 3, -1, -1, -1])
+    np.testing.assert_array_equal(non_capture_action(acts, k), [-1, -1, -1, -1, Action.DOWNLINK, Action.DESATURATE,
+                                                                Action.CHARGE])
+
+
+def test_decode_actions_maps_every_action_to_its_task():
+    env = VectorConstellation("single", num_envs=7, seed=0, autoreset=False)
+    k = env.k
+    act = np.arange(k + 3)[:, None]  # env e takes action e
+    kind, tgt, _, close, invalid = decode_actions(env, act)
+    np.testing.assert_array_equal(kind[:, 0], [CAPTURE] * k + [DOWNLINK, DESATURATE, CHARGE])
+    np.testing.assert_array_equal(tgt[:k, 0], env.up_tgt[np.arange(k), 0, np.arange(k)])
+    assert (tgt[k:] == -1).all() and not invalid.any() and np.isfinite(close[:k]).all()
+    # a capture of an empty slot charges and is flagged
+    env._up_tgt[2] = -1
+    kind, tgt, _, _, invalid = decode_actions(env, np.full((7, 1), 2))
+    assert (kind == CHARGE).all() and (tgt == -1).all() and invalid.all()
+
+
+def test_interval_maths_hand_values():
+    # one env, one satellite: windows [10, 20] and [30, 35]; step [15, 32] -> 5 + 2 s inside
+    w_open, w_close = np.array([[10.0, 30.0]]), np.array([[20.0, 35.0]])
+    assert overlap_s(np.array([15.0]), np.array([32.0]), w_open, w_close)[0, 0] == 7.0
+    # the same windows as eclipses: sunlit 17 - 7 = 10 s
+    assert sunlit_s(np.array([[15.0]]), np.array([[32.0]]), w_open, w_close)[0, 0] == 10.0
+
+
+def test_core_stays_within_the_module_size_budget():
+    assert len((Path(__file__).parents[1] / "sim" / "core.py").read_text().splitlines()) <= 500
