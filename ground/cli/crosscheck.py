@@ -81,8 +81,9 @@ def physics_command(
     results = {}
     for name in scenario:
         console.print(f"[bold]{name}[/]: running both simulators ...")
-        results[name] = run_physics(name, seed=seed, num_targets=targets)
-        s = results[name]["summary"]
+        res = run_physics(name, seed=seed, num_targets=targets)
+        s = res["summary"]
+        results[s["scenario"]] = res
         console.print(f"  position max {s['position']['dynamics_max_km']:.2f} km, eclipse edges max "
                       f"{s['eclipse']['edges']['max_abs']:.1f} s, target edges median/p95 "
                       f"{s['target_windows']['edges']['median_abs']:.1f}/{s['target_windows']['edges']['p95_abs']:.1f}"

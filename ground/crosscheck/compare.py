@@ -13,21 +13,22 @@ import numpy as np
 
 # ---------------------------------------------------------------- tolerances
 TOLERANCES: dict[str, float] = {
-    # Our orbit is J2-secular and circular, the scenario's elements taken as mean elements;
-    # Basilisk integrates them as osculating elements (degree-10 gravity, drag). The difference
-    # is dominated by the short-period J2 terms, amplitude ~ J2 (R/a)^2 a ~ 7 km, mostly in-track
-    # and periodic (the error returns to ~1.5 km after two orbits). 20 km bounds it with margin.
-    "position_max_km": 20.0,
-    # Cylindrical vs conical shadow: the cylinder edge sits inside the ~10 s penumbra, ~5 s from
-    # its middle; in-track drift (<= 20 km at 7.6 km/s) moves edges by <= 3 s more.
-    "eclipse_edge_max_s": 10.0,
-    # Window edges: the in-track drift (7-9 km at 7 km/s of ground speed: ~1-5 s) plus the
-    # Earth-orientation difference (GMST vs IAU_EARTH, ~0.35 deg ~ 40 km east-west). Grazing
-    # passes are sensitive to both, hence limits on the median and p95, not the max.
-    "target_edge_median_s": 10.0,
-    "target_edge_p95_s": 20.0,
-    "station_edge_median_s": 10.0,
-    "station_edge_p95_s": 25.0,
+    # Our orbit is J2-secular and circular, propagated from the mean elements of the scenario's
+    # osculating ones (sim.mean_elements); Basilisk integrates the osculating state (degree-10
+    # gravity, drag). What remains is periodic: the short-period terms we do not add back and the
+    # mean eccentricity (~k = J2 (R/a)^2) a circle drops, a e' radially and 2 a e' in-track, up to
+    # ~9 km for a sun-synchronous orbit started at the node; no secular drift.
+    "position_max_km": 10.0,
+    # Cylindrical vs conical shadow: the cylinder edge sits inside the ~10 s penumbra; with the
+    # orbit within a few km (<= 1 s at 7.6 km/s) the 50 % crossing is met within ~1-2 s.
+    "eclipse_edge_max_s": 3.0,
+    # Window edges: the periodic in-track error (<= 9 km at 7 km/s of ground speed: ~1 s) and
+    # the station altitudes (<= 1.6 km). Grazing passes are sensitive to both, hence limits on
+    # the median and p95, not the max.
+    "target_edge_median_s": 2.0,
+    "target_edge_p95_s": 5.0,
+    "station_edge_median_s": 2.0,
+    "station_edge_p95_s": 10.0,
     # Windows found by one simulator only are grazing passes (under a minute long).
     "unmatched_fraction": 0.10,
     # Battery under the fixed script. Our solar model takes the panel to face the zenith in every

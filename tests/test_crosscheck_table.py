@@ -1,0 +1,69 @@
+"""The transfer table: verdicts, resume, markdown (no Basilisk: run_transfer is replaced)."""
+
+import json
+
+import pytest
+
+from ground.crosscheck import table
+
+
+def _row(scenario, policy, ours, bsk, fail_o=(0,), fail_b=(0,), seed=0):
+    stats = lambda r, f: {"return": list(r), "unique_captures": [1.0] * len(r), "failures": list(f),  # noqa: E731
+                          "steps": [10.0] * len(r)}
+    return {"scenario": scenario, "policy": policy, "episodes": len(ours), "seed": seed,
+            "ours": stats(ours, fail_o * len(ours) if len(fail_o) == 1 else fail_o),
+            "bsk": stats(bsk, fail_b * len(bsk) if len(fail_b) == 1 else fail_b), "wall_s": {"ours": 0, "bsk": 0}}
+
+
+def test_verdict_return_tolerance_is_the_larger_of_10_percent_and_the_std():
+    # BSK mean 100, std 0: 10 % -> a gap of 9 passes, 11 fails
+    assert table.row_verdict(_row("s", "g", [91.0], [100.0]))["return_ok"]
+    assert not table.row_verdict(_row("s", "g", [89.0], [100.0]))["return_ok"]
+    # BSK std 20 (episodes 80, 120): a gap of 15 passes though it is above 10 %
+    v = table.row_verdict(_row("s", "g", [85.0, 85.0], [80.0, 120.0]))
+    assert v["return_tol"] == pytest.approx(20.0) and v["return_ok"]
+
+
+def test_verdict_failure_fraction_within_20_points():
+    five = [1.0] * 5
+    assert table.row_verdict(_row("s", "r", five, five, (0, 0, 0, 0, 1), (0, 0, 0, 0, 0)))["failure_ok"]  # 20 pts
+    v = table.row_verdict(_row("s", "r", five, five, (0, 0, 0, 0, 0), (1, 2, 0, 0, 0)))  # 0 % vs 40 %
+    assert v["failure_frac_bsk"] == pytest.approx(0.4) and not v["failure_ok"]
+
+
+def test_scenario_order_covers_every_preset_once():
+    from sim.scenarios import scenario_names
+
+    names = table.table_scenarios()
+    assert sorted(names) == sorted(scenario_names()) and len(names) == 40
+    assert names[:3] == ["single", "cluster", "walker"]
+
+
+def test_run_table_writes_each_row_and_resumes(tmp_path, monkeypatch):
+    calls = []
+
+    def fake_transfer(scenario, policies, episodes, seed=0, progress=None, on_row=None, **_):
+        rows = []
+        for p in policies:
+            calls.append((scenario, p))
+            row = _row(scenario, p, [50.0] * episodes, [52.0] * episodes, seed=seed)
+            on_row(row)
+            rows.append(row)
+        return rows
+
+    import ground.crosscheck.transfer as transfer
+
+    monkeypatch.setattr(transfer, "run_transfer", fake_transfer)
+    table.run_table(tmp_path, scenarios=["single", "cluster"], episodes=2)
+    assert calls == [("single", "random"), ("single", "greedy"), ("cluster", "random"), ("cluster", "greedy")]
+    data = json.loads((tmp_path / table.TABLE_JSON).read_text())
+    assert len(data["rows"]) == 4 and all(r["verdict"]["return_ok"] for r in data["rows"])
+    assert "4 of 4 rows agree" in (tmp_path / table.TABLE_MD).read_text()
+    # a rerun skips what is there; more episodes or a new scenario runs again
+    calls.clear()
+    table.run_table(tmp_path, scenarios=["single", "cluster", "walker"], episodes=2)
+    assert calls == [("walker", "random"), ("walker", "greedy")]
+    calls.clear()
+    table.run_table(tmp_path, scenarios=["single"], policies=["greedy"], episodes=3)
+    assert calls == [("single", "greedy")]
+    assert len(json.loads((tmp_path / table.TABLE_JSON).read_text())["rows"]) == 6
