@@ -144,3 +144,22 @@ def test_cli_bad_input_is_one_line_exit_2():
     out = CliRunner().invoke(app, ["bound", "single", "--episodes", "0"])
     assert out.exit_code == 2
     assert "episodes" in out.output and "Traceback" not in out.output
+
+
+def test_eval_reports_percent_of_bound(tmp_path):
+    from typer.testing import CliRunner
+
+    from ground.cli.app import app
+
+    bound_file = tmp_path / "bound.json"
+    bound_file.write_text(json.dumps({"scenario": "single", "seed": 0, "bound": [200.0]}))
+    out_json = tmp_path / "eval.json"
+    args = ["eval", "--policy", "greedy", "--scenario", "single", "--episodes", "1", "--seed", "0",
+            "--bound", str(bound_file), "--json", str(out_json)]
+    out = CliRunner().invoke(app, [*args, "--num-envs", "1"])
+    assert out.exit_code == 0, out.output
+    result = json.loads(out_json.read_text())
+    assert result["percent_of_bound"] == pytest.approx(100.0 * result["per_episode"]["return"][0] / 200.0)
+    assert "% of the bound" in out.output
+    bad = CliRunner().invoke(app, [*args[:-2], "--seed", "1", "--num-envs", "1"])
+    assert bad.exit_code == 2 and "seed" in bad.output

@@ -127,6 +127,7 @@ def eval_command(
     checkpoint: str = typer.Option("last", "--checkpoint", help="last | best"),
     stochastic: bool = typer.Option(False, "--stochastic", help="sample actions instead of the argmax"),
     json_out: Path = typer.Option(None, "--json", help="where to write the JSON results"),
+    bound: Path = typer.Option(None, "--bound", help="eomarl bound --json file of the same episodes: adds % of bound"),
 ) -> None:
     """Evaluate a run or a baseline: table of mean ± std per episode, and a JSON file."""
     from ground.rl.evaluate import BASELINES, evaluate, results_table, write_json
@@ -154,7 +155,18 @@ def eval_command(
             if run is not None and Path(run).is_dir()
             else Path("runs") / "eval" / f"{policy or Path(run).stem}-{tag}.json"
         )
+    if bound is not None:
+        from ground.planning.bound import load_bounds, percent_of_bound
+
+        if result["num_envs"] != episodes:
+            raise ConfigError(f"--bound needs --num-envs {episodes} (the bound's episodes are each env's first)")
+        bounds = load_bounds(bound, result["scenario"], episodes, seed)
+        result["bound"] = bounds
+        result["percent_of_bound"] = percent_of_bound(result["per_episode"]["return"], bounds)
     console.print(results_table([result], title=f"{episodes} episodes, seed {seed}"))
+    if bound is not None:
+        console.print(f"{result['policy']}: {result['percent_of_bound']:.1f} % of the bound "
+                      f"(mean bound {sum(result['bound']) / episodes:.2f})")
     console.print(f"wrote {write_json(result, json_out)}")
 
 
