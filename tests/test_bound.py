@@ -14,28 +14,30 @@ from ground.planning.instance import build_instance
 from ground.planning.replay import replay_schedules
 from ground.planning.solve import solve_instance
 from interfaces.actions import Action
-from sim.config import ScenarioConfig
+from sim.config import ScenarioConfig, TargetSite
 from sim.core import VectorConstellation
 
-CFG = ScenarioConfig(name="handmade", num_targets=3, episode_duration_s=900.0)
 PRIORITY = np.array([0.6, 0.9, 0.5])
 
 
-class HandMade(VectorConstellation):
-    """Three targets: two abreast on either side of the ground track (one slew apart is too far), one later."""
+def _handmade_config() -> ScenarioConfig:
+    """Three fixed targets: two abreast on either side of the ground track (one slew apart is too
+    far for both), one later on the track."""
+    base = ScenarioConfig(name="handmade", num_targets=1, episode_duration_s=900.0)
+    env = VectorConstellation(base, num_envs=1, seed=0)
+    sites = []
+    for (t, cross), prio in zip(((300.0, 3.85), (300.0, -3.85), (500.0, 0.5)), PRIORITY, strict=True):
+        geo = env._geometry_at(np.array([t]))
+        r, v = geo.r_hat[:, 0, 0], geo.v_hat[:, 0, 0]
+        normal = np.cross(r, v) / np.linalg.norm(np.cross(r, v))
+        p = np.cos(np.deg2rad(cross)) * r + np.sin(np.deg2rad(cross)) * normal  # inertial, cross-track
+        lon = np.rad2deg(np.arctan2(p[1], p[0]) - geo.theta[0, 0])
+        sites.append(TargetSite(lat_deg=float(np.rad2deg(np.arcsin(p[2]))), lon_deg=float((lon + 180) % 360 - 180),
+                                priority=float(prio)))
+    return ScenarioConfig(name="handmade", targets=tuple(sites), episode_duration_s=900.0)
 
-    def _draw_episode(self, rng):
-        d = super()._draw_episode(rng)
-        lat, lon = [], []
-        for t, cross in ((300.0, 3.85), (300.0, -3.85), (500.0, 0.5)):  # cross-track Earth central angle [deg]
-            geo = self._geometry_at(np.array([t]))
-            r, v = geo.r_hat[:, 0, 0], geo.v_hat[:, 0, 0]
-            normal = np.cross(r, v) / np.linalg.norm(np.cross(r, v))
-            p = np.cos(np.deg2rad(cross)) * r + np.sin(np.deg2rad(cross)) * normal  # inertial
-            lat.append(np.arcsin(p[2]))
-            lon.append(np.arctan2(p[1], p[0]) - geo.theta[0, 0])
-        d["z"], d["lon"], d["priority"] = np.sin(lat), np.array(lon), PRIORITY.copy()
-        return d
+
+CFG = _handmade_config()
 
 
 def _brute_force(env: VectorConstellation) -> float:
@@ -61,7 +63,7 @@ def _brute_force(env: VectorConstellation) -> float:
 
 @pytest.fixture(scope="module")
 def handmade():
-    env = HandMade(CFG, num_envs=1, seed=3, autoreset=False)
+    env = VectorConstellation(CFG, num_envs=1, seed=3, autoreset=False)
     inst = build_instance(env, 0)
     return env, inst, solve_instance(inst, time_limit_s=5.0)
 
@@ -73,7 +75,7 @@ def test_handmade_episode_has_all_three_targets(handmade):
 
 def test_solver_finds_the_brute_force_optimum(handmade):
     env, inst, sch = handmade
-    optimum = _brute_force(HandMade(CFG, num_envs=1, seed=3, autoreset=False))
+    optimum = _brute_force(VectorConstellation(CFG, num_envs=1, seed=3, autoreset=False))
     # the abreast pair is one slew too far apart: the known optimum takes the better of it and the third
     assert optimum == pytest.approx(PRIORITY[1] + PRIORITY[2], abs=1e-9)
     assert sorted(tgt for sat in sch.images for _, tgt, _ in sat) == [1, 2]
@@ -85,7 +87,7 @@ def test_solver_finds_the_brute_force_optimum(handmade):
 def test_replayed_plan_reproduces_the_model_return(handmade):
     _, inst, sch = handmade
     plan = [[[(tgt, float(inst.win_close_s[w])) for w, tgt, _ in sat] for sat in sch.images]]
-    sim = replay_schedules(CFG, 3, plan, env=HandMade(CFG, num_envs=1, seed=3, autoreset=False))[0]
+    sim = replay_schedules(CFG, 3, plan, env=VectorConstellation(CFG, num_envs=1, seed=3, autoreset=False))[0]
     assert sim["followed"] == sim["planned"] == sum(len(s) for s in sch.images)
     assert sim["return"] == pytest.approx(sch.model_return, abs=1e-9)
 

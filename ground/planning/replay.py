@@ -15,7 +15,8 @@ import numpy as np
 
 from interfaces.actions import Action
 from sim.config import ScenarioConfig
-from sim.core import CAPTURE, VectorConstellation
+from sim.core import VectorConstellation
+from sim.tasking import CAPTURE
 
 
 def replay_schedules(scenario: ScenarioConfig | str, seed: int, plans: list[list[list[tuple[int, float]]]],
