@@ -34,6 +34,8 @@ def train_command(
     force: bool = typer.Option(False, "--force", help="overwrite an existing run in --out"),
     no_progress: bool = typer.Option(False, "--no-progress", help="no progress bar"),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="skip TensorBoard event files"),
+    tracker: str = typer.Option(
+        "none", "--tracker", help="also log to: none | mlflow (needs the mlflow package; local file store in the run)"),
     baseline_episodes: int = typer.Option(
         4, "--baseline-episodes", min=0,
         help="random/greedy episodes measured for the learning curve's reference lines (0: no lines)"),
@@ -48,7 +50,8 @@ def train_command(
     if resume is not None:
         if algo or scenario or config or preset or set_ or num_envs or no_share or out:
             raise ConfigError("--resume continues a run with its saved config; only --steps and --device may change")
-        result = training.resume(resume, steps=steps, device=device, progress=progress, tensorboard=tb)
+        result = training.resume(resume, steps=steps, device=device, progress=progress, tensorboard=tb,
+                                 tracker=tracker)
     else:
         if algo is None or scenario is None:
             raise ConfigError("train needs --algo and --scenario (or --resume RUN)")
@@ -70,6 +73,7 @@ def train_command(
             progress=progress,
             tensorboard=tb,
             force=force,
+            tracker=tracker,
         )
     console.print(summary_table(result))
     if result.run_dir is not None and (result.run_dir / "metrics.csv").exists():

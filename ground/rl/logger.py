@@ -85,6 +85,7 @@ class RunLogger:
         resume_env_steps: int = 0,
         tensorboard: bool = True,
         hparams: dict | None = None,
+        tracker=None,
     ) -> None:
         self.csv_path = Path(run_dir) / "metrics.csv"
         if resume_update is not None and self.csv_path.exists():
@@ -95,6 +96,7 @@ class RunLogger:
         if new:
             self._csv.writeheader()
             self._file.flush()
+        self._tracker = tracker  # ground.rl.trackers.Tracker or None: gets every row too
         self._tb = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
@@ -128,6 +130,8 @@ class RunLogger:
     def log(self, row: dict) -> None:
         self._csv.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()})
         self._file.flush()
+        if self._tracker is not None:
+            self._tracker.log_metrics(row, int(row["env_steps"]))
         if self._tb is not None:
             step = int(row["env_steps"])
             for key, value in row.items():
@@ -137,6 +141,8 @@ class RunLogger:
 
     def close(self) -> None:
         self._file.close()
+        if self._tracker is not None:
+            self._tracker.close()
         if self._tb is not None:
             self._tb.flush()
             self._tb.close()

@@ -26,7 +26,7 @@ from pydantic import BaseModel, ConfigDict
 
 from ground.rl import checkpoint as ckpt
 from ground.rl import ppo_core as core
-from ground.rl import provenance, state_tree
+from ground.rl import provenance, state_tree, trackers
 from ground.rl.algos import EnvDims, OnPolicyAlgorithm, build
 from ground.rl.config import TrainConfig, resolve, validate
 from ground.rl.device import resolve_device
@@ -135,8 +135,11 @@ class Trainer:
     """One training run. ``run_dir=None`` trains in memory (no logs, no checkpoints)."""
 
     def __init__(
-        self, run: RunConfig, run_dir: Path | None = None, progress: bool = False, tensorboard: bool = True
+        self, run: RunConfig, run_dir: Path | None = None, progress: bool = False, tensorboard: bool = True,
+        tracker: str = "none",
     ) -> None:
+        trackers.check_tracker(tracker)
+        self.tracker = tracker
         self.run, self.cfg = run, run.train
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.show_progress, self.tensorboard = progress, tensorboard
@@ -284,6 +287,7 @@ class Trainer:
                     resume_env_steps=self.env_steps - self.cfg.batch_env_steps,
                     tensorboard=self.tensorboard,
                     hparams=hparams_of(self.run) if self.update == 1 else None,
+                    tracker=trackers.make_tracker(self.tracker, self.run_dir, hparams_of(self.run), self.run_dir.name),
                 )
             self.logger.log(row)  # before the checkpoint: a resume drops rows newer than it
             if len(self.recent) >= BEST_MIN_EPISODES and self.recent_return > self.best_return:
@@ -460,8 +464,10 @@ def train(
     progress: bool = False,
     tensorboard: bool = True,
     force: bool = False,
+    tracker: str = "none",
 ) -> TrainResult:
     """Start a new run in ``out`` (default ``runs/<algo>-<scenario>-s<seed>``) and train it to the end."""
+    trackers.check_tracker(tracker)  # before anything in ``out`` is touched
     overrides = dict(overrides or {})
     if steps is not None:
         overrides["total_env_steps"] = steps
@@ -480,7 +486,7 @@ def train(
             for f in (run_dir / sub).glob("*") if (run_dir / sub).exists() else []:
                 if f.is_file():
                     f.unlink()
-    trainer = Trainer(run, run_dir, progress=progress, tensorboard=tensorboard)
+    trainer = Trainer(run, run_dir, progress=progress, tensorboard=tensorboard, tracker=tracker)
     run_dir.mkdir(parents=True, exist_ok=True)
     write_run_config(run_dir, run)
     return trainer.fit()
@@ -496,10 +502,11 @@ def write_run_config(run_dir: Path, run: RunConfig) -> Path:
 
 def load_trainer(
     run_dir: str | Path, steps: int | None = None, progress: bool = False, tensorboard: bool = True,
-    device: str | None = None,
+    device: str | None = None, tracker: str = "none",
 ) -> Trainer:
     """A Trainer restored from ``run_dir``'s config.json and checkpoints/last.pt (``device``: move it)."""
     run_dir = Path(run_dir)
+    trackers.check_tracker(tracker)  # a clear error before anything is read
     if device is not None:
         resolve_device(device)  # a clear error before anything is read
     data = ckpt.read_run_config(run_dir)
@@ -517,17 +524,17 @@ def load_trainer(
     state = ckpt.read_checkpoint(ckpt.checkpoint_path(run_dir, "last"))
     for stale in (run_dir / ckpt.CHECKPOINT_DIR).glob(".*.tmp-*"):  # left by a write that was killed
         stale.unlink(missing_ok=True)
-    trainer = Trainer(run, run_dir, progress=progress, tensorboard=tensorboard)
+    trainer = Trainer(run, run_dir, progress=progress, tensorboard=tensorboard, tracker=tracker)
     trainer.restore(state)
     return trainer
 
 
 def resume(
     run_dir: str | Path, *, steps: int | None = None, device: str | None = None, progress: bool = False,
-    tensorboard: bool = True,
+    tensorboard: bool = True, tracker: str = "none",
 ) -> TrainResult:
     """Continue ``run_dir`` from its last checkpoint (``steps``: a new total budget; ``device``: another device)."""
-    return load_trainer(run_dir, steps, progress, tensorboard, device=device).fit()
+    return load_trainer(run_dir, steps, progress, tensorboard, device=device, tracker=tracker).fit()
 
 
 def _json_safe(value):
