@@ -49,7 +49,7 @@ def acquire_lock(run_dir: Path) -> bool:
 
 def train_run(run_dir: Path, run_config: dict, max_updates: int | None = None) -> bool:
     """Train (or resume) the run to its budget; returns True when it is finished."""
-    from ground.rl.train import RunConfig, Trainer, load_trainer
+    from ground.rl.train import RunConfig, Trainer, load_trainer, write_run_config
 
     if (run_dir / ckpt.SUMMARY_FILE).exists():
         return True
@@ -61,7 +61,7 @@ def train_run(run_dir: Path, run_config: dict, max_updates: int | None = None) -
             (run_dir / name).unlink(missing_ok=True)
         run = RunConfig.model_validate(run_config)
         trainer = Trainer(run, run_dir, tensorboard=False)
-        ckpt.atomic_write_text(run_dir / ckpt.CONFIG_FILE, json.dumps(run.model_dump(mode="json"), indent=2))
+        write_run_config(run_dir, run)  # the config plus provenance (git commit, libraries, machine)
         print(f"starting {run_dir}: {run.algo} on {run.scenario}, seed {run.seed}, "
               f"{run.train.total_env_steps} env steps", flush=True)
     result = trainer.fit(max_updates)
