@@ -156,7 +156,7 @@ def test_ground_client_attaches_and_watches_heartbeat_live(tmp_path, monkeypatch
     out = tmp_path / "m"
     result = {}
     mission = threading.Thread(target=lambda: result.setdefault("res", run_mission(
-        CFG, 2, 1, out, SitlOptions(rule_policy="greedy", realtime=150.0))))
+        CFG, 2, 1, out, SitlOptions(rule_policy="greedy", clock="realtime", speed=150.0, deadline_s=30.0))))
     mission.start()
     try:
         links = out / "sitl" / "links.json"

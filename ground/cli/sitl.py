@@ -8,19 +8,28 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from ground.cli.common import console
+from ground.cli.common import console, fail, input_dir, number, output_dir
+from ground.cli.errors import OptionError
 from interfaces.errors import EomarlError
+
+CLOCKS = ("lockstep", "realtime")
 
 
 def sitl_command(
     scenario: str = typer.Option("cluster", help="scenario preset or .toml"),
     bundle: Path | None = typer.Option(None, help="policy bundle directory (eomarl export)"),
     rule_policy: str | None = typer.Option(None, help="built-in rule policy instead of a bundle: greedy|charge"),
-    seed: int = typer.Option(0), episodes: int = typer.Option(1, min=1),
+    seed: int = typer.Option(0, help="seed of the episodes and of the fault injector (>= 0)"),
+    episodes: int = typer.Option(1, help="episodes to fly (>= 1)"),
     faults: str = typer.Option("", help="e.g. loss=0.1,delay=50ms,dup=0.05,reorder=0.05,corrupt=0.01,"
                                         "kill=sat-2@600s,forge=3"),
-    realtime: float | None = typer.Option(None, help="pace simulated time at X times the wall clock"),
-    decision_timeout: float = typer.Option(2.0, help="seconds to wait for a satellite's command"),
+    clock: str = typer.Option("lockstep", help="lockstep: simulated time waits for every command (parity "
+                                               "reference); realtime: it runs with the wall clock and never waits"),
+    speed: float | None = typer.Option(None, help="realtime: simulated seconds per wall second (> 0; default 1)"),
+    realtime: float | None = typer.Option(None, help="shorthand for --clock realtime --speed X"),
+    deadline: float = typer.Option(2.0, help="realtime: mission seconds a satellite has to answer a snapshot"),
+    reference: bool = typer.Option(True, help="realtime: compare with the lockstep reference (in-process)"),
+    decision_timeout: float = typer.Option(2.0, help="lockstep: wall seconds to wait for a satellite's command"),
     inprocess: bool = typer.Option(False, help="no processes/bus: the in-process reference run"),
     flight_command: str | None = typer.Option(
         None, help="flight runtime to launch, e.g. an installed tarball's /opt/eomarl/current/bin/eomarl-flight "
@@ -28,49 +37,101 @@ def sitl_command(
     out: Path = typer.Option(Path("reports/sitl"), help="report directory"),
 ) -> None:
     """Simulator + one eomarl-flight process per satellite over signed MAVLink on loopback."""
+    from ground.sitl.processes import HarnessTerminated, terminate_raises
+
+    try:
+        with terminate_raises():
+            _run(scenario, bundle, rule_policy, seed, episodes, faults, clock, speed, realtime, deadline, reference,
+                 decision_timeout, inprocess, flight_command, out)
+    except EomarlError as exc:
+        fail(exc)
+    except OSError as exc:
+        fail(f"{exc.filename}: {exc.strerror}" if exc.filename else exc)
+    except KeyboardInterrupt:
+        console.print("[yellow]interrupted: flight processes stopped[/]")
+        raise typer.Exit(code=130) from None
+    except HarnessTerminated as exc:
+        console.print(f"[yellow]{exc}: flight processes stopped[/]")
+        raise typer.Exit(code=128 + exc.signum) from None
+
+
+def _check(seed, episodes, clock, speed, realtime, deadline, decision_timeout, inprocess, bundle, out):
+    number(seed, "--seed", ge=0, integer=True)
+    number(episodes, "--episodes", ge=1, integer=True)
+    number(decision_timeout, "--decision-timeout", gt=0)
+    number(deadline, "--deadline", gt=0)
+    number(speed, "--speed", gt=0)
+    number(realtime, "--realtime", gt=0)
+    if clock not in CLOCKS:
+        raise OptionError(f"--clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
+    if realtime is not None:
+        if speed is not None:
+            raise OptionError("--realtime X is short for --clock realtime --speed X: give one or the other")
+        clock, speed = "realtime", realtime
+    if speed is not None and clock != "realtime":
+        raise OptionError("--speed needs --clock realtime")
+    if inprocess and clock == "realtime":
+        raise OptionError("--inprocess runs no clock: it cannot be combined with --clock realtime")
+    input_dir(bundle, "--bundle")
+    output_dir(out, "--out")
+    return clock, 1.0 if speed is None else speed
+
+
+def _run(scenario, bundle, rule_policy, seed, episodes, faults, clock, speed, realtime, deadline, reference,
+         decision_timeout, inprocess, flight_command, out) -> None:
     from ground.sitl.faults import FaultSpec
     from ground.sitl.inprocess import run_inprocess
     from ground.sitl.mission import SitlOptions, run_mission
     from ground.sitl.report import build_report, write_report
     from sim import get_scenario
 
+    clock, speed = _check(seed, episodes, clock, speed, realtime, deadline, decision_timeout, inprocess, bundle, out)
     if bundle is None and rule_policy is None:
         rule_policy = "greedy"
-    try:
-        spec = FaultSpec.parse(faults)
-        cfg = get_scenario(scenario)
-        policy = str(bundle) if bundle is not None else f"rule:{rule_policy}"
-        with console.status(f"mission {cfg.name}: {episodes} episode(s), {cfg.num_satellites} satellites, "
-                            f"policy {policy}, faults {spec.describe()} ..."):
-            if inprocess:
-                records, sitl = run_inprocess(cfg, seed, episodes, bundle=bundle, rule=rule_policy), None
-            else:
-                sitl = run_mission(cfg, seed, episodes, out, SitlOptions(
-                    bundle=bundle, rule_policy=None if bundle is not None else rule_policy,
-                    decision_timeout_s=decision_timeout, realtime=realtime, faults=spec, fault_seed=seed,
-                    flight_command=shlex.split(flight_command) if flight_command else None))
-                records = sitl.episodes
-        report = build_report(out.name, cfg.name, seed, records, k=cfg.k, sitl=sitl, faults=spec.describe(),
-                              policy=policy)
-        write_report(out, report, records, cfg.k, scenario=cfg, event_logs=sitl.event_logs if sitl else None)
-    except EomarlError as exc:
-        console.print(f"[bold red]error:[/] {exc}")
-        raise typer.Exit(code=2) from None
-    except KeyboardInterrupt:
-        console.print("[yellow]interrupted: flight processes stopped[/]")
-        raise typer.Exit(code=130) from None
+    spec = FaultSpec.parse(faults)
+    cfg = get_scenario(scenario)
+    policy = str(bundle) if bundle is not None else f"rule:{rule_policy}"
+    mode = "in-process" if inprocess else ("lockstep" if clock == "lockstep" else f"real time x{speed:g}")
+    ref_records = None
+    with console.status(f"mission {cfg.name} ({mode}): {episodes} episode(s), {cfg.num_satellites} satellites, "
+                        f"policy {policy}, faults {spec.describe()} ..."):
+        if inprocess:
+            records, sitl = run_inprocess(cfg, seed, episodes, bundle=bundle, rule=rule_policy), None
+        else:
+            sitl = run_mission(cfg, seed, episodes, out, SitlOptions(
+                bundle=bundle, rule_policy=None if bundle is not None else rule_policy,
+                decision_timeout_s=decision_timeout, clock=clock, speed=speed, deadline_s=deadline, faults=spec,
+                fault_seed=seed, flight_command=shlex.split(flight_command) if flight_command else None))
+            records = sitl.episodes
+            if clock == "realtime" and reference:
+                ref_records = run_inprocess(cfg, seed, episodes, bundle=bundle, rule=rule_policy)
+    report = build_report(out.name, cfg.name, seed, records, k=cfg.k, sitl=sitl, faults=spec.describe(),
+                          policy=policy, reference=ref_records)
+    write_report(out, report, records, cfg.k, scenario=cfg, event_logs=sitl.event_logs if sitl else None)
+    _print(report, cfg.name, mode, out)
+
+
+def _print(report: dict, name: str, mode: str, out: Path) -> None:
     t = report["total"]
-    table = Table(title=f"mission {cfg.name} ({'in-process' if inprocess else 'SITL'})")
-    for col in ("sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "overrides",
-                "restarts"):
+    ref = report.get("reference")
+    table = Table(title=f"mission {name} ({mode})")
+    cols = ["sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "late", "overrides",
+            "restarts"] + (["reward vs lockstep"] if ref else [])
+    for col in cols:
         table.add_column(col, justify="right")
     for s in report["satellites"]:
-        table.add_row(str(s["sat_id"]), f"{s['capture_reward']:.2f}", str(s["rewarded_captures"]),
-                      f"{s['downlinked_gb']:.3f}", str(s["failures"]), str(s["missed_decisions"]),
-                      str(sum((s.get("supervisor_overrides") or {}).values())), str(s.get("restarts", 0)))
+        row = [str(s["sat_id"]), f"{s['capture_reward']:.2f}", str(s["rewarded_captures"]),
+               f"{s['downlinked_gb']:.3f}", str(s["failures"]), str(s["missed_decisions"]),
+               str(s.get("late_decisions", 0)), str(sum((s.get("supervisor_overrides") or {}).values())),
+               str(s.get("restarts", 0))]
+        if ref:
+            row.append(f"{s['capture_reward'] - ref['satellites'][s['sat_id']]['capture_reward']:+.2f}")
+        table.add_row(*row)
     console.print(table)
     console.print(f"team return {t['return_mean']:.2f} ± {t['return_std']:.2f}, {t['decisions']} decisions"
                   + (f", {t['decisions_per_s']:.1f} decisions/s" if t.get("decisions_per_s") else "")
+                  + (f"; lockstep reference {ref['return_mean']:.2f} ({t['return_mean'] - ref['return_mean']:+.2f})"
+                     if ref else "")
                   + f"; report in {out}/report.md")
 
 

@@ -33,6 +33,10 @@ class EpisodeRecord:
     time_s: list[float] = field(default_factory=list)
     actions: list[np.ndarray] = field(default_factory=list)
     missed: list[np.ndarray] = field(default_factory=list)
+    late: list[np.ndarray] = field(default_factory=list)
+    """Real time only: (N,) bool per step, the command arrived after its decision window closed."""
+    fallback: list[np.ndarray] = field(default_factory=list)
+    """Real time only: (N,) :class:`ground.sitl.fallback.Fallback` per step (commanded / held / safe)."""
     reward: list[float] = field(default_factory=list)
     sat_reward: list[np.ndarray] = field(default_factory=list)
     captured_target: list[np.ndarray] = field(default_factory=list)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import select
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
@@ -27,6 +27,9 @@ class FaultyPeer(SimPeer):
         super().__init__(key, flight, sat_id=sat_id, k=k, auto_ack=True)
         self.out_pipe = FaultyPipe(faults, rng)
         self.in_pipe = FaultyPipe(faults, rng)
+        self.judge: Callable[[codec.TaskCommand], int | None] | None = None
+        """Decides the ACK of a new command: None accepts it, an action rejects it as STALE (too late)
+        with that action executed instead (the real-time harness); unset: accept everything."""
 
     # -- sending: pack (fresh signature) then through the pipe
     def _push(self, data: bytes) -> None:
@@ -48,6 +51,11 @@ class FaultyPeer(SimPeer):
     def ack(self, cmd: codec.TaskCommand, result: CommandResult = CommandResult.ACCEPTED,
             reason: RejectReason = RejectReason.NONE) -> None:
         ack = self._acked.get(cmd.decision_seq)
+        if ack is None and result == CommandResult.ACCEPTED and self.judge is not None:
+            executed = self.judge(cmd)
+            if executed is not None:
+                ack = codec.CommandAck.reject(cmd.sat_id, cmd.decision_seq, RejectReason.STALE, executed)
+                self._acked[cmd.decision_seq] = ack
         if ack is None:
             ack = (codec.CommandAck.accept(cmd) if result == CommandResult.ACCEPTED else
                    codec.CommandAck.reject(cmd.sat_id, cmd.decision_seq, reason, executed_action=cmd.action))

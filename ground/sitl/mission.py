@@ -1,18 +1,27 @@
 """The SITL mission: the simulator here, one ``eomarl-flight`` OS process per satellite, signed
-MAVLink 2 on 127.0.0.1 between them, lockstep decisions.
+MAVLink 2 on 127.0.0.1 between them.
 
-Per decision the simulator sends every live satellite its telemetry snapshot (the protocol of
-:mod:`flight.runtime`), waits for each one's TASK_COMMAND (re-sending the snapshot every
-``resend_s``) up to ``decision_timeout_s``, acknowledges it, then advances the simulation. A
-satellite whose command never arrives counts a *missed decision* and keeps its safe behaviour
-(charge). ``realtime=X`` paces simulated time at X times the wall clock.
+Two clocks:
 
-Everything started is stopped on completion, error or Ctrl-C (``finally``): flight processes
-get SIGTERM (then SIGKILL), sockets are closed.
+- ``lockstep`` (default; the parity reference): per decision the simulator sends every live
+  satellite its telemetry snapshot (the protocol of :mod:`flight.runtime`), waits for each
+  one's TASK_COMMAND (re-sending the snapshot every ``resend_s``) up to ``decision_timeout_s``,
+  acknowledges it, then advances the simulation. Simulated time stops while it waits, so faults
+  that a re-send recovers cost nothing. A satellite whose command never arrives counts a
+  *missed decision* and charges (its safe behaviour).
+- ``realtime``: simulated time runs with the wall clock (``speed`` times faster) and never waits
+  for a command; a late or lost command means the satellite keeps its previous task or falls
+  back to charge (:mod:`ground.sitl.realtime`, :mod:`ground.sitl.fallback`).
+
+Everything started is stopped on completion, error, Ctrl-C or SIGTERM (``finally``): flight
+processes get SIGTERM (then SIGKILL), sockets are closed. If the harness dies without running
+its ``finally`` (SIGKILL), the flight processes' parent-death signal ends them
+(:mod:`ground.sitl.processes`).
 """
 
 from __future__ import annotations
 
+import math
 import secrets
 import select
 import time
@@ -26,7 +35,8 @@ from ground.io import write_json_atomic
 from ground.sitl.driver import EpisodeRecord, run_episodes
 from ground.sitl.faults import FaultSpec
 from ground.sitl.link import FaultyPeer
-from ground.sitl.processes import FlightProcess, free_udp_port
+from ground.sitl.processes import FlightProcess, ProcessGroup, free_udp_port
+from ground.sitl.realtime import DecisionLog, RealtimeDecider, RealtimeSettings
 from interfaces.actions import Action
 from interfaces.errors import EomarlError
 from interfaces.mavlink import codec
@@ -45,9 +55,15 @@ class SitlOptions:
     bundle: Path | None = None
     rule_policy: str | None = None
     decision_timeout_s: float = 2.0
+    """Lockstep: wall seconds to wait for a satellite's command."""
     resend_s: float = 0.05
     startup_timeout_s: float = 20.0
-    realtime: float | None = None
+    clock: str = "lockstep"
+    """``lockstep`` or ``realtime`` (see the module docstring)."""
+    speed: float = 1.0
+    """Real time: simulated seconds per wall second."""
+    deadline_s: float = 2.0
+    """Real time: mission seconds a satellite has to answer a snapshot."""
     faults: FaultSpec = field(default_factory=FaultSpec)
     fault_seed: int = 0
     flight_command: list[str] | None = None
@@ -70,6 +86,9 @@ class SitlResult:
     wall_s: float
     decisions: int
     event_logs: dict[int, Path]
+    clock: str = "lockstep"
+    realtime: dict | None = None
+    """Real time: settings, lag of the harness and the kills (see :func:`_realtime_summary`)."""
 
 
 def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOptions) -> SitlResult:
@@ -78,6 +97,7 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
     n = cfg.num_satellites
     if (options.bundle is None) == (options.rule_policy is None):
         raise SitlError("give exactly one of a policy bundle or a rule policy")
+    _check_clock(options)
     for kill in options.faults.kills:
         if not 0 <= kill.sat_id < n:
             raise SitlError(f"fault kill=sat-{kill.sat_id}: the scenario has satellites 0..{n - 1}")
@@ -88,6 +108,7 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
                    else ["--rule-policy", options.rule_policy, "--spec", cfg.observation])
     procs: list[FlightProcess] = []
     peers: list[FaultyPeer] = []
+    group = ProcessGroup()
     rng = np.random.default_rng(options.fault_seed)
     t_start = time.perf_counter()
     forged = {"sent": 0, "rejected": 0, "accepted": 0}
@@ -103,7 +124,7 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
                 stale.unlink()  # a fresh mission needs fresh state files (flight.runtime protocol)
             proc = FlightProcess(i, free_udp_port(), key_file, state, run_dir / "logs" / f"sat-{i}.events.jsonl",
                                  run_dir / "logs" / f"sat-{i}.stderr.log", policy_args,
-                                 launcher=options.flight_command)
+                                 group=group, launcher=options.flight_command)
             if proc.event_log.exists():
                 proc.event_log.unlink()
             proc.start()
@@ -116,66 +137,36 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
         write_json_atomic(run_dir / "links.json", [
             {"sat_id": p.sat_id, "flight_listens": f"udpin:127.0.0.1:{p.port}",
              "ground_client_connect": f"udpout:127.0.0.1:{p.port}", "key_file": str(p.key_file),
-             "flight_system_id": p.sat_id + 1, "flight_component_id": 191} for p in procs])
+             "flight_system_id": p.sat_id + 1, "flight_component_id": 191, "pid": p.proc.pid,
+             "pgid": group.pgid} for p in procs])
 
         forge_at = {2 + 3 * j for j in range(options.faults.forge)}  # early, so short missions see them all
-        charge = Action.CHARGE.index(cfg.k)
-        pace = {"wall0": time.perf_counter()}
-
-        def decide(tels, seq, now_s):
-            while kills_pending and now_s >= kills_pending[0].mission_time_s:
-                kill = kills_pending.pop(0)
-                procs[kill.sat_id].restart()
-                _wait_ready(procs[kill.sat_id], peers[kill.sat_id], options.startup_timeout_s)
-            if options.realtime:
-                target = pace["wall0"] + now_s / options.realtime
-                while time.perf_counter() < target:
-                    for p in peers:
-                        p.poll(min(0.05, max(0.0, target - time.perf_counter())))
-            if seq in forge_at:
-                _forge(peers, seq, cfg.k, forged)
-            actions = np.full(n, charge, dtype=np.int64)
-            missed = np.ones(n, dtype=bool)
-            for i, tel in enumerate(tels):
-                peers[i].send_snapshot(tel, seq)
-            pending = set(range(n))
-            deadline = time.perf_counter() + options.decision_timeout_s
-            next_resend = time.perf_counter() + options.resend_s
-            while pending:
-                now = time.perf_counter()
-                if now >= deadline:
-                    break
-                if now >= next_resend:
-                    for i in pending:
-                        peers[i].send_snapshot(tels[i], seq)
-                    next_resend = now + options.resend_s
-                ready = select.select([peers[i].sock for i in pending], [], [], min(0.005, deadline - now))[0]
-                for i in list(pending):
-                    if peers[i].sock in ready or peers[i].in_pipe.next_release_s is not None:
-                        peers[i].poll(0.0)
-                    else:
-                        peers[i].pump()
-                    cmd = peers[i].command_for(seq)
-                    if cmd is not None:
-                        actions[i] = cmd.action
-                        missed[i] = False
-                        pending.discard(i)
-            for p in peers:
-                p.pump()
-            return actions, missed
-
+        realtime = None
+        if options.clock == "realtime":
+            realtime = RealtimeDecider(peers, procs, cfg.k, RealtimeSettings(
+                speed=options.speed, deadline_s=options.deadline_s, resend_s=options.resend_s),
+                list(options.faults.kills), forge_at, forged)
+            decide = realtime
+        else:
+            decide = _lockstep_decider(procs, peers, cfg.k, options, kills_pending, forge_at, forged)
         records = run_episodes(cfg, seed, episodes, decide)
-        # let the last ACKs and a final housekeeping round arrive
-        end = time.perf_counter() + 1.2
-        while time.perf_counter() < end:
-            for p in peers:
-                p.poll(0.05)
+        if realtime is not None:
+            realtime.finish()
+            _attach_log(records, realtime.log)
+        else:  # let the last ACKs and a final housekeeping round arrive
+            end = time.perf_counter() + 1.2
+            while time.perf_counter() < end:
+                for p in peers:
+                    p.poll(0.05)
         health = {p.sat_id: p.health[-1] for p in peers if p.health}
         decisions = sum(len(r.actions) for r in records)
     finally:
-        codes = {p.sat_id: p.stop() for p in procs}
-        for peer in peers:
-            peer.close()
+        try:
+            codes = {p.sat_id: p.stop() for p in procs}
+        finally:
+            group.kill()  # anything that did not stop (or was started while stopping) goes too
+            for peer in peers:
+                peer.close()
     return SitlResult(
         episodes=records, health=health,
         link_counters={p.sat_id: _counters(p.endpoint.counters) for p in peers},
@@ -185,7 +176,85 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
         forged_rejected_by_sim=forged["rejected"], forged_accepted_by_sim=forged["accepted"], exit_codes=codes,
         pids=[pid for p in procs for pid in p.pids], ports=[p.port for p in procs],
         wall_s=time.perf_counter() - t_start, decisions=decisions, event_logs={p.sat_id: p.event_log for p in procs},
+        clock=options.clock, realtime=None if realtime is None else _realtime_summary(realtime),
     )
+
+
+def _lockstep_decider(procs: list[FlightProcess], peers: list[FaultyPeer], k: int, options: SitlOptions,
+                      kills_pending: list, forge_at: set[int], forged: dict):
+    """Decisions that wait: simulated time stands still until every command is in (or timed out)."""
+    n = len(peers)
+    charge = Action.CHARGE.index(k)
+
+    def decide(tels, seq, now_s):
+        while kills_pending and now_s >= kills_pending[0].mission_time_s:
+            kill = kills_pending.pop(0)
+            procs[kill.sat_id].restart()
+            _wait_ready(procs[kill.sat_id], peers[kill.sat_id], options.startup_timeout_s)
+        if seq in forge_at:
+            _forge(peers, seq, k, forged)
+        actions = np.full(n, charge, dtype=np.int64)
+        missed = np.ones(n, dtype=bool)
+        for i, tel in enumerate(tels):
+            peers[i].send_snapshot(tel, seq)
+        pending = set(range(n))
+        deadline = time.perf_counter() + options.decision_timeout_s
+        next_resend = time.perf_counter() + options.resend_s
+        while pending:
+            now = time.perf_counter()
+            if now >= deadline:
+                break
+            if now >= next_resend:
+                for i in pending:
+                    peers[i].send_snapshot(tels[i], seq)
+                next_resend = now + options.resend_s
+            ready = select.select([peers[i].sock for i in pending], [], [], min(0.005, deadline - now))[0]
+            for i in list(pending):
+                if peers[i].sock in ready or peers[i].in_pipe.next_release_s is not None:
+                    peers[i].poll(0.0)
+                else:
+                    peers[i].pump()
+                cmd = peers[i].command_for(seq)
+                if cmd is not None:
+                    actions[i] = cmd.action
+                    missed[i] = False
+                    pending.discard(i)
+        for p in peers:
+            p.pump()
+        return actions, missed
+
+    return decide
+
+
+def _attach_log(records: list[EpisodeRecord], log: DecisionLog) -> None:
+    """Give every episode record its rows of the real-time decision log (late commands, fallbacks)."""
+    row = 0
+    for rec in records:
+        m = len(rec.actions)
+        rec.late = log.late[row:row + m]
+        rec.fallback = log.how[row:row + m]
+        row += m
+
+
+def _realtime_summary(rt: RealtimeDecider) -> dict:
+    lag = np.asarray(rt.log.lag_s) if rt.log.lag_s else np.zeros(1)
+    window = np.asarray(rt.log.window_s) if rt.log.window_s else np.zeros(1)
+    return {
+        "speed": rt.s.speed, "deadline_s": rt.s.deadline_s, "link_timeout_s": rt.s.link_timeout_s,
+        "harness_lag_p50_s": float(np.percentile(lag, 50)), "harness_lag_p99_s": float(np.percentile(lag, 99)),
+        "harness_lag_max_s": float(lag.max()),
+        "window_p50_s": float(np.percentile(window, 50)), "window_max_s": float(window.max()),
+        "kills": [r.to_dict() for r in rt.kills],
+    }
+
+
+def _check_clock(options: SitlOptions) -> None:
+    if options.clock not in ("lockstep", "realtime"):
+        raise SitlError(f"clock must be lockstep or realtime, got {options.clock!r}")
+    for name in ("speed", "deadline_s", "decision_timeout_s", "resend_s", "startup_timeout_s"):
+        value = getattr(options, name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise SitlError(f"{name} must be a finite number > 0, got {value!r}")
 
 
 def _counters(c) -> dict:

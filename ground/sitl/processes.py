@@ -1,14 +1,115 @@
-"""Start, kill, restart and stop the ``eomarl-flight`` OS processes of a SITL mission."""
+"""Start, kill, restart and stop the ``eomarl-flight`` OS processes of a SITL mission.
+
+No flight process outlives the harness:
+
+- the harness stops them itself (SIGTERM, then SIGKILL) on completion, error, Ctrl-C and
+  SIGTERM (:func:`terminate_raises` turns SIGTERM/SIGHUP into an exception, so ``finally`` runs);
+- every flight process of a mission is in one process group of its own (out of the terminal's
+  foreground group, so Ctrl-C reaches only the harness, which then stops them in order), and
+  :meth:`ProcessGroup.kill` sweeps the whole group at the end;
+- on Linux each one asks the kernel for a parent-death signal (``prctl(PR_SET_PDEATHSIG,
+  SIGKILL)`` between fork and exec): when the harness dies without cleaning up (SIGKILL, a
+  crash), the kernel kills its flight processes. The signal follows the *thread* that started
+  the process, so start them from the thread that lives as long as the mission (run_mission
+  does everything from its calling thread).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import os
 import signal
 import socket
 import subprocess
 import sys
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+
+_PR_SET_PDEATHSIG = 1
+
+
+class HarnessTerminated(BaseException):  # noqa: N818 - a signal, like KeyboardInterrupt
+    """SIGTERM or SIGHUP arrived (raised by :func:`terminate_raises`); ``signum`` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"terminated by {signal.Signals(signum).name}")
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def terminate_raises() -> Iterator[None]:
+    """Within the block (main thread only), SIGTERM/SIGHUP raise :class:`HarnessTerminated`."""
+    def handler(signum, _frame):
+        raise HarnessTerminated(signum)
+
+    sigs = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    previous = {s: signal.signal(s, handler) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def parent_death_hook(sig: int = signal.SIGKILL) -> Callable[[], None] | None:
+    """A ``preexec_fn`` that makes the child get ``sig`` when its parent dies (Linux; else None).
+
+    If the parent already died between fork and the ``prctl`` call, the child signals itself.
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
+    prctl.restype = ctypes.c_int
+    parent = os.getpid()
+
+    def hook() -> None:
+        if prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+        if os.getppid() != parent:
+            os.kill(os.getpid(), sig)
+
+    return hook
+
+
+def process_running(pid: int) -> bool:
+    """True while ``pid`` is a live process (a zombie waiting to be reaped counts as gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    except OSError:
+        return True
+    return stat.rsplit(")", 1)[-1].split()[0] not in ("Z", "X")
+
+
+@dataclass
+class ProcessGroup:
+    """The process group(s) of a mission's flight processes (a new one only if the first emptied)."""
+
+    pgid: int | None = None
+    pgids: list[int] = field(default_factory=list)
+
+    def popen(self, cmd: list[str], **kwargs) -> subprocess.Popen:
+        """Start ``cmd`` in the group, with the parent-death signal."""
+        hook = parent_death_hook()
+        if self.pgid is not None:
+            try:
+                return subprocess.Popen(cmd, process_group=self.pgid, preexec_fn=hook, **kwargs)
+            except PermissionError:  # every member exited: the group is gone
+                self.pgid = None
+        proc = subprocess.Popen(cmd, process_group=0, preexec_fn=hook, **kwargs)
+        self.pgid = proc.pid
+        self.pgids.append(proc.pid)
+        return proc
+
+    def kill(self) -> None:
+        """SIGKILL whatever is left in the group(s)."""
+        for pgid in self.pgids:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(pgid, signal.SIGKILL)
 
 
 def free_udp_port() -> int:
@@ -32,6 +133,8 @@ class FlightProcess:
     proc: subprocess.Popen | None = None
     restarts: int = 0
     pids: list[int] = field(default_factory=list)
+    group: ProcessGroup | None = None
+    """The mission's process group (None: a group of its own)."""
     launcher: list[str] | None = None
     """The flight program to run (default ``[sys.executable, "-m", "flight"]``); e.g. an installed
     tarball's ``.../venv/bin/eomarl-flight`` (deployment verification)."""
@@ -45,9 +148,12 @@ class FlightProcess:
     def start(self) -> None:
         env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
         log = self.stderr_log.open("ab")
-        self.proc = subprocess.Popen(self.command(), stdin=subprocess.DEVNULL, stdout=log, stderr=log, env=env,
-                                     start_new_session=True)
-        log.close()
+        if self.group is None:
+            self.group = ProcessGroup()
+        try:
+            self.proc = self.group.popen(self.command(), stdin=subprocess.DEVNULL, stdout=log, stderr=log, env=env)
+        finally:
+            log.close()
         self.pids.append(self.proc.pid)
 
     def alive(self) -> bool:

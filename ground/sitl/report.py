@@ -4,6 +4,12 @@ report.json holds, per satellite and in total: return (capture reward credited t
 satellite; the team return is their sum plus failure penalties), unique captures, priority
 captured, downlinked data, failures, supervisor overrides by reason, missed decisions,
 policy latency p50/p99, and the faults injected with their effects.
+
+A real-time mission adds, per satellite, its late decisions (command after the window closed),
+held decisions (no command in time, the previous task went on) and safe fallbacks (charge),
+the harness's lag and every kill (``realtime``), and, given the lockstep reference of the same
+scenario, seed and policy (``reference``), the reference return and each satellite's capture
+reward difference: what the faults cost.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import numpy as np
 
 from ground.io import write_bytes_atomic, write_json_atomic
 from ground.sitl.driver import EpisodeRecord
+from ground.sitl.fallback import Fallback
 from interfaces.actions import action_names
 
 
@@ -34,8 +41,10 @@ def _stopped_stats(log: Path) -> list[dict]:
 
 
 def build_report(name: str, scenario: str, seed: int, episodes: list[EpisodeRecord], *, k: int,
-                 sitl=None, faults: str = "none", policy: str = "") -> dict:
-    """Assemble the report dictionary (see the module docstring)."""
+                 sitl=None, faults: str = "none", policy: str = "",
+                 reference: list[EpisodeRecord] | None = None) -> dict:
+    """Assemble the report dictionary (see the module docstring); ``reference``: the lockstep
+    (or in-process, which makes the same decisions) episodes of the same mission."""
     n = len(episodes[0].actions[0]) if episodes and episodes[0].actions else 0
     names = action_names(k)
     sats = []
@@ -54,6 +63,9 @@ def build_report(name: str, scenario: str, seed: int, episodes: list[EpisodeReco
             "downlinked_gb": down / 8e9,
             "failures": int(sum(bool(e.failed[i]) for e in episodes)),
             "missed_decisions": missed,
+            "late_decisions": int(sum(np.array(e.late)[:, i].sum() for e in episodes if e.late)),
+            "held_decisions": _count_fallback(episodes, i, Fallback.HELD),
+            "safe_fallbacks": _count_fallback(episodes, i, Fallback.SAFE),
             "action_counts": {names[a]: int((acts == a).sum()) for a in range(len(names))},
         }
         if sitl is not None:
@@ -88,9 +100,23 @@ def build_report(name: str, scenario: str, seed: int, episodes: list[EpisodeReco
         "failures": int(sum(e.stats.get("failures", 0) for e in episodes)),
         "decisions": int(sum(len(e.actions) for e in episodes)),
         "missed_decisions": int(sum(s["missed_decisions"] for s in sats)),
+        "late_decisions": int(sum(s["late_decisions"] for s in sats)),
     }
     report = {"name": name, "scenario": scenario, "seed": seed, "policy": policy, "faults": faults,
+              "clock": getattr(sitl, "clock", "in-process" if sitl is None else "lockstep"),
               "total": total, "satellites": sats}
+    if getattr(sitl, "realtime", None) is not None:
+        report["realtime"] = sitl.realtime
+    if reference is not None:
+        ref = build_report(name, scenario, seed, reference, k=k, policy=policy)
+        report["reference"] = {
+            "return_mean": ref["total"]["return_mean"], "returns": ref["total"]["returns"],
+            "decisions": ref["total"]["decisions"], "failures": ref["total"]["failures"],
+            "satellites": [{"sat_id": r["sat_id"], "capture_reward": r["capture_reward"]} for r in ref["satellites"]],
+        }
+        total["return_delta_vs_reference"] = total["return_mean"] - ref["total"]["return_mean"]
+        for s, r in zip(sats, ref["satellites"], strict=True):
+            s["capture_reward_delta_vs_reference"] = s["capture_reward"] - r["capture_reward"]
     if sitl is not None:
         total["wall_s"] = sitl.wall_s
         total["decisions_per_s"] = total["decisions"] / sitl.wall_s if sitl.wall_s else None
@@ -99,6 +125,10 @@ def build_report(name: str, scenario: str, seed: int, episodes: list[EpisodeReco
         total["forged_accepted_by_sim"] = sitl.forged_accepted_by_sim
         total["flight_processes_exit_codes"] = sitl.exit_codes
     return report
+
+
+def _count_fallback(episodes: list[EpisodeRecord], sat: int, how: Fallback) -> int:
+    return int(sum((np.array(e.fallback)[:, sat] == how).sum() for e in episodes if e.fallback))
 
 
 def write_report(out: Path, report: dict, episodes: list[EpisodeRecord], k: int, *, scenario=None,
@@ -135,24 +165,29 @@ def markdown(report: dict, images: list[str]) -> str:
     totals = [("episodes", t["episodes"]), ("team return", f"{t['return_mean']:.2f} ± {t['return_std']:.2f}"),
               ("unique captures", t["unique_captures"]), ("priority captured", t["priority_captured"]),
               ("downlinked GB", t["downlinked_gb"]), ("failures", t["failures"]), ("decisions", t["decisions"]),
-              ("missed decisions", t["missed_decisions"])]
+              ("missed decisions", t["missed_decisions"]), ("late decisions", t.get("late_decisions", 0))]
     if "wall_s" in t:
         totals += [("wall time s", t["wall_s"]), ("decisions/s", t["decisions_per_s"]),
                    ("forged messages sent", t["forged_sent"]),
                    ("forged rejected by signing at the simulator", t["forged_rejected_by_sim"]),
                    ("forged accepted by the simulator", t["forged_accepted_by_sim"])]
     lines += ["## Totals", "", markdown_table(["", "value"], totals), ""]
+    lines += _clock_lines(report)
     sats = report["satellites"]
+    ref = report.get("reference")
     rows = []
     for s in sats:
         lat = (f"{s['policy_latency_p50_ms']:.3f} / {s['policy_latency_p99_ms']:.3f}"
                if s.get("policy_latency_p50_ms") is not None else None)
         rows.append([s["sat_id"], f"{s['capture_reward']:.2f}", s["rewarded_captures"], s["downlinked_gb"],
-                     s["failures"], s["missed_decisions"], s.get("supervisor_overrides") or {}, s.get("restarts", 0),
-                     s.get("flight_mode_at_end"), lat])
+                     s["failures"], s["missed_decisions"], s["late_decisions"], s["held_decisions"],
+                     s["safe_fallbacks"], s.get("supervisor_overrides") or {}, s.get("restarts", 0),
+                     s.get("flight_mode_at_end"), lat]
+                    + ([f"{s['capture_reward_delta_vs_reference']:+.2f}"] if ref else []))
     lines += ["## Satellites", "", markdown_table(
-        ["sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "overrides",
-         "restarts", "mode at end", "policy p50 / p99 ms"], rows), ""]
+        ["sat", "capture reward", "rewarded captures", "downlinked GB", "failures", "missed", "late", "held",
+         "safe", "overrides", "restarts", "mode at end", "policy p50 / p99 ms"]
+        + (["reward vs lockstep"] if ref else []), rows), ""]
     if sats and sats[0].get("action_counts"):
         names = list(sats[0]["action_counts"])
         lines += ["## Actions", "", markdown_table(
@@ -173,3 +208,29 @@ def markdown(report: dict, images: list[str]) -> str:
             lines += ["Flight link receive counters:", "", counters_table("satellite", flight_rx), ""]
     lines += ["## Figures", ""] + [f"![{img}]({img})" for img in images] + [""]
     return "\n".join(lines)
+
+
+def _clock_lines(report: dict) -> list[str]:
+    """The clock section: real-time settings, harness lag, kills, and the cost against the reference."""
+    rt, ref, t = report.get("realtime"), report.get("reference"), report["total"]
+    if not rt and not ref:
+        return []
+    lines = ["## Clock", ""]
+    if rt:
+        lines += [f"Real time x{rt['speed']:g} (simulated seconds per wall second): a satellite has "
+                  f"{rt['deadline_s']:g} mission s ({rt['deadline_s'] / rt['speed'] * 1e3:.0f} ms wall) to answer, "
+                  f"then keeps its task (held) or charges (safe), and charges after {rt['link_timeout_s']:g} s "
+                  f"without a command. Harness lag p50 / p99 / max {rt['harness_lag_p50_s'] * 1e3:.1f} / "
+                  f"{rt['harness_lag_p99_s'] * 1e3:.1f} / {rt['harness_lag_max_s'] * 1e3:.1f} ms wall.", ""]
+        for kl in rt["kills"]:
+            back = (f"answered again after {kl['back_after_s']:.2f} s wall" if kl["back_after_s"] is not None
+                    else "never answered again")
+            lines.append(f"- SIGKILL of sat {kl['sat_id']} in decision {kl['decision_seq']} (the first at or after "
+                         f"{kl['mission_time_s']:g} s; its command {'had' if kl['answered_before_kill'] else 'had not'}"
+                         f" arrived): {kl['missed_until_back']} decision(s) missed, {back}")
+        lines += [""] if rt["kills"] else []
+    if ref:
+        lines += [f"Lockstep reference return {ref['return_mean']:.2f} over {ref['decisions']} decisions; this "
+                  f"mission {t['return_mean']:.2f} ({t['return_delta_vs_reference']:+.2f}), "
+                  f"{t['missed_decisions']} missed and {t['late_decisions']} late decisions.", ""]
+    return lines
