@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import typer
 
+from ground.cli.common import OneLineErrors
+
 app = typer.Typer(help="eomarl: autonomy for Earth-observation satellite constellations.", no_args_is_help=True,
-                  pretty_exceptions_enable=False)
+                  pretty_exceptions_enable=False, cls=OneLineErrors)
 
 
 def _register_optional() -> None:

@@ -8,7 +8,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from ground.cli.common import console, friendly
+from ground.cli.common import console, friendly, number, output_file
 
 
 @friendly(interrupted="nothing written")
@@ -23,6 +23,11 @@ def bound_command(
     """Bound, plan and replay each episode: the plan's model and simulator returns beside the bound."""
     from ground.planning.bound import bound_episodes
 
+    number(episodes, "--episodes", ge=1, integer=True)
+    number(seed, "--seed", ge=0, integer=True)
+    number(time_limit, "--time-limit", gt=0)
+    number(workers, "--workers", ge=1, integer=True)
+    output_file(json_out, "--json")
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=console, transient=True) as bar:
         task = bar.add_task(f"bound {scenario}", total=episodes)

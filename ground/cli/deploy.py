@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from ground.cli.common import input_dir, input_file, number, output_dir, output_file
 from interfaces.errors import EomarlError
 
 deploy_app = typer.Typer(help="Package the flight runtime for an onboard Linux computer.", no_args_is_help=True)
@@ -22,6 +23,7 @@ def wheel_command(out: Path = typer.Option(Path("dist"), help="output directory"
     from ground.deploy.wheel import build_flight_wheel
 
     try:
+        output_dir(out, "--out")
         w = build_flight_wheel(out)
     except EomarlError as exc:
         _fail(exc)
@@ -42,8 +44,13 @@ def package_command(
     """Build the offline install tarball: wheels for TARGET, the satellite's bundle, config, unit, install.sh."""
     from ground.deploy.package import build_package
 
-    out = out or Path("dist") / f"sat-{sat_id}.tar.gz"
     try:
+        input_dir(bundle, "--bundle")
+        number(sat_id, "--sat-id", ge=0, le=255, integer=True)
+        for w in wheelhouse:
+            input_dir(w, "--wheelhouse")
+        input_file(config, "--config")
+        out = output_file(out or Path("dist") / f"sat-{sat_id}.tar.gz", "--out")
         res = build_package(bundle, sat_id, target, out, wheelhouse_dirs=tuple(wheelhouse), offline=offline,
                             config=config, connect=connect)
     except EomarlError as exc:

@@ -17,6 +17,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from ground.cli.common import fail, input_file, number, output_dir
 from interfaces.errors import EomarlError
 
 console = Console(width=None if sys.stdout.isatty() else 160)
@@ -30,8 +31,7 @@ def _friendly(fn):
         try:
             return fn(*args, **kwargs)
         except EomarlError as exc:
-            console.print(f"[bold red]error:[/] {exc}", highlight=False)
-            raise typer.Exit(code=2) from None
+            fail(exc)
         except KeyboardInterrupt:
             console.print("[yellow]interrupted[/]: finished runs and checkpoints are kept; rerun to continue")
             raise typer.Exit(code=130) from None
@@ -72,11 +72,16 @@ def _command(name: str, doc: str):
     @_friendly
     def command(
         config: str = typer.Option("smoke", "--config", help="smoke | full | path to a budget .toml"),
-        jobs: int = typer.Option(2, "--jobs", min=1, help="training processes at once"),
+        jobs: int = typer.Option(2, "--jobs", help="training processes at once (>= 1)"),
         out: Path = typer.Option(None, "--out", help=f"output folder (default results/{name})"),
         runs: Path = typer.Option(None, "--runs", help="run directories root (default runs/experiments/CONFIG)"),
         no_train: bool = typer.Option(False, "--no-train", help="only aggregate and plot the runs that exist"),
     ) -> None:
+        if config not in ("smoke", "full"):
+            input_file(Path(config), "--config")
+        number(jobs, "--jobs", ge=1, integer=True)
+        output_dir(out, "--out")
+        output_dir(runs, "--runs")
         _run(name, config, jobs, out, runs, no_train)
 
     command.__doc__ = doc

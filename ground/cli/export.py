@@ -14,21 +14,21 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from ground.cli.common import fail, input_dir, input_path, number, output_dir
 from interfaces.errors import EomarlError
 
 console = Console(highlight=False, width=None if sys.stdout.isatty() else 140)
 
 
 def _fail(exc: Exception) -> None:
-    console.print(f"[bold red]error:[/] {exc}")
-    raise typer.Exit(code=2)
+    fail(exc)
 
 
 def export_command(
     run: Path = typer.Argument(..., help="run directory (or a .pt checkpoint) written by `eomarl train`"),
     out: Path = typer.Option(None, "--out", help="bundle directory (default bundles/<run name>)"),
     checkpoint: str = typer.Option("last", "--checkpoint", help="last | best"),
-    samples: int = typer.Option(10_000, "--parity-samples", min=1,
+    samples: int = typer.Option(10_000, "--parity-samples",
                                 help="rollout observations per satellite for the torch-vs-onnxruntime check"),
     seed: int = typer.Option(0, "--seed", help="seed of the parity rollouts"),
     force: bool = typer.Option(False, "--force", help="replace an existing bundle in --out"),
@@ -37,6 +37,10 @@ def export_command(
     from ground.export import export_run
 
     try:
+        input_path(run, "RUN")
+        output_dir(out, "--out")
+        number(samples, "--parity-samples", ge=1, integer=True)
+        number(seed, "--seed", ge=0, integer=True)
         result = export_run(run, out, which=checkpoint, parity_samples=samples, seed=seed, force=force)
     except EomarlError as exc:
         _fail(exc)
@@ -66,6 +70,8 @@ def verify_command(
     from flight.policy import load_bundle, verify_bundle
 
     try:
+        input_dir(bundle, "BUNDLE")
+        number(sat_id, "--sat-id", ge=0, le=255, integer=True)
         if sat_id is None:
             manifest = verify_bundle(bundle)
             what = "every file"

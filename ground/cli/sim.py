@@ -15,7 +15,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from ground.cli.common import console
+from ground.cli.common import console, number, output_file
 from interfaces.errors import EomarlError
 
 sim_app = typer.Typer(help="Inspect and run the simulator.", no_args_is_help=True)
@@ -33,6 +33,7 @@ def sim_info(scenario: str = typer.Argument(..., help="preset name or .toml file
     from sim import VectorConstellation, get_scenario
 
     try:
+        number(seed, "--seed", ge=0, integer=True)
         cfg = get_scenario(scenario)
         env = VectorConstellation(cfg, num_envs=1, seed=seed)
     except EomarlError as exc:
@@ -60,7 +61,7 @@ def sim_info(scenario: str = typer.Argument(..., help="preset name or .toml file
 @sim_app.command("rollout")
 def sim_rollout(scenario: str = typer.Argument(..., help="preset name or .toml file"),
                 policy: list[str] = typer.Option(["random"], help="random | greedy (repeat to compare)"),
-                episodes: int = typer.Option(4, min=1), seed: int = typer.Option(0),
+                episodes: int = typer.Option(4, help="episodes per policy (>= 1)"), seed: int = typer.Option(0),
                 num_envs: int = typer.Option(0, help="parallel envs (0: one per episode)"),
                 json_out: Path | None = typer.Option(None, "--json", help="write the results here")) -> None:
     """Play whole episodes with baseline policies and print their results side by side."""
@@ -68,6 +69,10 @@ def sim_rollout(scenario: str = typer.Argument(..., help="preset name or .toml f
 
     results = {}
     try:
+        number(episodes, "--episodes", ge=1, integer=True)
+        number(seed, "--seed", ge=0, integer=True)
+        number(num_envs, "--num-envs", ge=0, integer=True)
+        output_file(json_out, "--json")
         with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                       console=console, transient=True) as bar:
             for name in policy:
@@ -113,6 +118,7 @@ def sim_dump(scenario: str = typer.Argument(..., help="preset name or .toml file
     from sim.scenario_files import scenario_to_toml
 
     try:
+        output_file(out, "--out")
         cfg = get_scenario(scenario)
     except EomarlError as exc:
         _fail(exc)

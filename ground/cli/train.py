@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from ground.cli.common import console, friendly
+from ground.cli.common import console, friendly, input_dir, input_file, input_path, number, output_dir, output_file
 
 _friendly = friendly('the last checkpoint is intact; continue with --resume')
 
@@ -46,6 +46,12 @@ def train_command(
     from ground.rl.config import parse_override
     from sim.config import ConfigError
 
+    number(steps, "--steps", ge=1, integer=True)
+    number(seed, "--seed", ge=0, integer=True)
+    number(num_envs, "--num-envs", ge=1, integer=True)
+    input_file(config, "--config")
+    input_dir(resume, "--resume")
+    output_dir(out, "--out")
     progress, tb = not no_progress, not no_tensorboard
     if resume is not None:
         if algo or scenario or config or preset or set_ or num_envs or no_share or out:
@@ -137,6 +143,11 @@ def eval_command(
     from ground.rl.evaluate import BASELINES, evaluate, results_table, write_json
     from sim.config import ConfigError
 
+    input_path(run, "RUN")
+    number(episodes, "--episodes", ge=1, integer=True)
+    number(seed, "--seed", ge=0, integer=True)
+    number(num_envs, "--num-envs", ge=1, integer=True)
+    output_file(json_out, "--json")
     if (run is None) == (policy is None):
         raise ConfigError("eval needs exactly one of RUN or --policy random|greedy")
     if policy is not None and policy not in BASELINES:
