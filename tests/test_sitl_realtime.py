@@ -64,8 +64,9 @@ def test_options_are_validated(tmp_path):
 
 def test_clean_realtime_mission_makes_the_lockstep_decisions(tmp_path):
     """With nothing lost and a window far above the round trip, real time decides like lockstep."""
+    # a window of 3.3 s wall (1000 mission s at x300): only a stalled machine misses one
     res = run_mission(CFG, 3, 1, tmp_path, SitlOptions(rule_policy="greedy", clock="realtime", speed=300.0,
-                                                        deadline_s=150.0))
+                                                        deadline_s=1000.0))
     ref = run_inprocess(CFG, 3, 1, rule="greedy")
     ep = res.episodes[0]
     assert np.array_equal(np.array(ep.actions), np.array(ref[0].actions))
@@ -103,7 +104,7 @@ def test_delay_beyond_the_window_costs_every_decision(tmp_path):
     assert rep["total"]["return_delta_vs_reference"] == pytest.approx(ep.stats["return"] - ref[0].stats["return"])
     assert rep["satellites"][0]["late_decisions"] > 0
     md = markdown(rep, [])
-    assert "real time x100" in md and "Lockstep reference return" in md
+    assert "Real time x100" in md and "Lockstep reference return" in md
 
 
 def test_kill_lands_mid_decision_and_costs_decisions(tmp_path):
