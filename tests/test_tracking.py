@@ -17,7 +17,8 @@ from typer.testing import CliRunner
 from ground.cli.train import register
 from ground.rl import provenance
 from ground.rl.config import parse_override
-from ground.rl.train import PlainProgress, Trainer, budget_rounding, make_run_config, train
+from ground.rl.progress import PlainProgress, budget_rounding
+from ground.rl.train import Trainer, make_run_config, train
 
 torch.set_num_threads(1)
 SETS = ["num_envs=8", "rollout_steps=16", "hidden=[16,16]", "ppo_epochs=1", "num_minibatches=2"]
@@ -110,11 +111,11 @@ def test_satellite_sums_survive_checkpoint(tmp_path, scenario):
     run = make_run_config("mappo", scenario, overrides=OVERRIDES)
     trainer = Trainer(run, tmp_path / "r", tensorboard=False)
     trainer.collect()
-    assert trainer.sat_running.any()
+    assert trainer.sat_stats.running.any()
     state = trainer.checkpoint()
     other = Trainer(run, tmp_path / "r", tensorboard=False)
     other.restore(state)
-    np.testing.assert_array_equal(other.sat_running, trainer.sat_running)
+    np.testing.assert_array_equal(other.sat_stats.running, trainer.sat_stats.running)
 
 
 def test_plain_progress_lines_when_piped(scenario):

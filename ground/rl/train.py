@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -31,6 +30,8 @@ from ground.rl.algos import EnvDims, OnPolicyAlgorithm, build
 from ground.rl.config import TrainConfig, resolve, validate
 from ground.rl.device import resolve_device
 from ground.rl.logger import RunLogger, hparams_of
+from ground.rl.progress import budget_rounding, make_progress
+from ground.rl.satellite_stats import SatelliteStats
 from interfaces.observation import global_state
 from sim import ScenarioConfig, VectorConstellation, get_scenario, validate_config
 from sim.config import GB_TO_BITS, ConfigError
@@ -41,11 +42,6 @@ ENV_STATE_REBUILT = ("config", "spec")
 metadata pins the scenario and observation spec hash they must match)."""
 """Episodes in the rolling window behind ``ep_return_recent`` and ``best.pt``."""
 BEST_MIN_EPISODES = 8
-SAT_STATS = ("return", "captures", "failures")
-"""Per-satellite episode statistics sent to TensorBoard as ``satellite/<i>/<name>``: capture reward
-plus the failure penalty of that satellite, successful captures, failures."""
-PLAIN_PROGRESS_EVERY_S = 10.0
-"""Without a terminal, one progress line at most this often (and at the first and last update)."""
 
 
 class RunConfig(BaseModel):
@@ -170,9 +166,7 @@ class Trainer:
             device=self.device,
         )
         self.logger: RunLogger | None = None
-        # per-satellite running sums of the current episode of every env: return, captures, failures
-        self.sat_running = np.zeros((len(SAT_STATS), self.cfg.num_envs, self.dims.n))
-        self._sat_finished: list[np.ndarray] = []  # (len(SAT_STATS), N) per episode finished this update
+        self.sat_stats = SatelliteStats(self.cfg.num_envs, self.dims.n, scenario.failure_penalty)
 
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
@@ -195,7 +189,7 @@ class Trainer:
             if truncated.any():  # time limit: bootstrap from the pre-reset observation
                 final = self._tensor(info["final_obs"][truncated])
                 final_values[t, self._tensor(truncated)] = algo.values(final, final.reshape(final.shape[0], -1))
-            self._track_satellites(info)
+            self.sat_stats.step(info)
             for e in np.nonzero(info["episode_done"])[0]:
                 ep = info["episode"]
                 finished.append(
@@ -214,27 +208,6 @@ class Trainer:
         buf.next_values[-1] = algo.values(last, global_state(last))
         buf.next_values[buf.truncated] = final_values[buf.truncated]
         return buf, finished
-
-    def _track_satellites(self, info: dict) -> None:
-        """Add one step to the per-satellite episode sums; move finished episodes' sums out."""
-        failed = info["sat_failed"]
-        acc = self.sat_running
-        acc[0] += info["sat_capture_reward"] + self.env.config.failure_penalty * failed
-        acc[1] += info["captured"]
-        acc[2] += failed
-        done = np.nonzero(info["episode_done"])[0]
-        if done.size:
-            self._sat_finished.extend(np.moveaxis(acc[:, done], 1, 0))
-            acc[:, done] = 0.0
-
-    def _satellite_row(self) -> dict:
-        """Per-satellite means over the episodes finished this update (TensorBoard ``satellite/<i>/...``)."""
-        if not self._sat_finished:
-            return {}
-        mean = np.mean(self._sat_finished, axis=0)  # (len(SAT_STATS), N)
-        self._sat_finished = []
-        return {f"satellite/{i}/{name}": float(mean[s, i])
-                for s, name in enumerate(SAT_STATS) for i in range(self.dims.n)}
 
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
         """A simulator array as a tensor on the training device (no copy on the CPU)."""
@@ -277,7 +250,7 @@ class Trainer:
             "ep_length": _mean([e.length for e in finished]),
             "lr": lr,
             **stats,
-            **self._satellite_row(),
+            **self.sat_stats.row(),
         }
         if self.run_dir is not None:
             if self.logger is None:
@@ -384,7 +357,7 @@ class Trainer:
                 "wall_s": self.wall_s,
                 "best_return": self.best_return,
                 "recent": [e.as_list() for e in self.recent],
-                "sat_running": torch.from_numpy(self.sat_running.copy()),
+                "sat_running": torch.from_numpy(self.sat_stats.running.copy()),
             }
         return out
 
@@ -428,7 +401,7 @@ class Trainer:
             self.best_return = float(train["best_return"])
             self.recent = deque((Episode(*e) for e in train["recent"]), maxlen=RECENT_EPISODES)
             if "sat_running" in train:  # checkpoints written before per-satellite tracking start at zero
-                self.sat_running = train["sat_running"].numpy().copy().reshape(self.sat_running.shape)
+                self.sat_stats.restore(train["sat_running"].numpy())
         except ckpt.CheckpointError:
             raise
         except state_tree.StateTreeError as exc:
@@ -546,16 +519,6 @@ def _json_safe(value):
     return value
 
 
-def budget_rounding(cfg: TrainConfig) -> str | None:
-    """A sentence when ``total_env_steps`` is not a whole number of updates (None when it is)."""
-    actual = cfg.num_updates * cfg.batch_env_steps
-    if actual == cfg.total_env_steps:
-        return None
-    return (f"{cfg.total_env_steps:,} env steps requested: training runs whole updates of "
-            f"{cfg.rollout_steps} steps x {cfg.num_envs} envs = {cfg.batch_env_steps:,}, so "
-            f"{cfg.num_updates} updates = {actual:,} env steps")
-
-
 def summary(result: TrainResult) -> dict:
     row = result.last_row
     cfg = result.algo.cfg
@@ -570,84 +533,3 @@ def summary(result: TrainResult) -> dict:
         "best_return": result.best_return,
         "last": {k: v for k, v in row.items() if not (isinstance(v, float) and math.isnan(v))},
     }
-
-
-def make_progress(trainer: Trainer, stream=None):
-    """A rich progress bar on a terminal, periodic plain lines otherwise (output piped to a file)."""
-    stream = sys.stdout if stream is None else stream
-    note = budget_rounding(trainer.cfg)
-    if note is not None:
-        print(f"note: {note}", file=stream, flush=True)
-    if getattr(stream, "isatty", lambda: False)():
-        return _ProgressBar(trainer)
-    return PlainProgress(trainer, stream)
-
-
-def _fail_rate(trainer: Trainer) -> float:
-    fails = [float(e.failed) for e in trainer.recent]
-    return _mean(fails) if fails else 0.0
-
-
-class PlainProgress:
-    """One flushed line per :data:`PLAIN_PROGRESS_EVERY_S` seconds: readable in a log file or a pipe."""
-
-    def __init__(self, trainer: Trainer, stream, every_s: float = PLAIN_PROGRESS_EVERY_S) -> None:
-        self.trainer, self.stream, self.every_s = trainer, stream, every_s
-        self.total = trainer.num_updates * trainer.cfg.batch_env_steps
-        self.start = time.perf_counter()
-        self.last_print = -math.inf
-
-    def advance(self, row: dict) -> None:
-        now = time.perf_counter()
-        last = self.trainer.done
-        if not last and now - self.last_print < self.every_s and self.last_print != -math.inf:
-            return
-        self.last_print = now
-        steps = row["env_steps"]
-        frac = steps / self.total if self.total else 1.0
-        sps = row["steps_per_s"]
-        eta = (self.total - steps) / sps if sps > 0 else float("nan")
-        ret = row["ep_return_recent"]
-        print(f"{self.trainer.run.algo} {self.trainer.run.scenario}: update {row['update']}/"
-              f"{self.trainer.num_updates}  {steps:,}/{self.total:,} env steps ({frac:.0%})  {sps:.0f} steps/s  "
-              f"return {ret:.2f}  failures {_fail_rate(self.trainer):.1%}  "
-              f"elapsed {now - self.start:.0f} s  eta {eta:.0f} s",
-              file=self.stream, flush=True)
-
-    def stop(self) -> None:
-        pass
-
-
-class _ProgressBar:
-    """rich progress bar: env steps, steps/s, recent mean return and failure rate."""
-
-    def __init__(self, trainer: Trainer) -> None:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-        self.progress = Progress(
-            TextColumn(f"[bold]{trainer.run.algo}[/] {trainer.run.scenario}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn(
-                "{task.fields[sps]:>7.0f} steps/s  return {task.fields[ret]:>8.2f}  failures {task.fields[fail]:>5.1%}"
-            ),
-            TimeRemainingColumn(),
-        )
-        total = trainer.num_updates * trainer.cfg.batch_env_steps
-        self.task = self.progress.add_task(
-            "train", total=total, completed=trainer.env_steps, sps=0.0, ret=float("nan"), fail=0.0
-        )
-        self.trainer = trainer
-        self.progress.start()
-
-    def advance(self, row: dict) -> None:
-        self.progress.update(
-            self.task,
-            completed=row["env_steps"],
-            sps=row["steps_per_s"],
-            ret=row["ep_return_recent"],
-            fail=_fail_rate(self.trainer),
-        )
-
-    def stop(self) -> None:
-        self.progress.stop()
