@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 
+from ground.planning.bound import relative_gap
 from ground.planning.instance import build_instance
 from ground.planning.replay import replay_schedules
 from ground.planning.solve import solve_instance
@@ -36,7 +37,8 @@ def _measure(num_targets: int, num_satellites: int, time_limit_s: float) -> dict
             "nodes": inst.num_nodes, "edges": inst.num_edges, "build_s": round(build_s, 2),
             "solve_s": round(sch.solve_s, 2), "iterations": sch.iterations,
             "model_return": round(sch.model_return, 3), "bound": round(sch.bound, 3),
-            "gap_pct": round(100 * sch.gap, 2), "sim_return": round(sim["return"], 3)}
+            "gap_pct": round(100 * relative_gap(sch.bound, sch.model_return, sim["return"]), 2),
+            "sim_return": round(sim["return"], 3)}
 
 
 def run(quick: bool = False) -> dict:

@@ -165,3 +165,17 @@ def test_eval_reports_percent_of_bound(tmp_path):
     assert "% of the bound" in out.output
     bad = CliRunner().invoke(app, [*args[:-2], "--seed", "1", "--num-envs", "1"])
     assert bad.exit_code == 2 and "seed" in bad.output
+
+
+def test_limited_storage_caps_the_plan_and_credits_the_bound():
+    from sim.config import SatelliteConfig
+
+    cfg = ScenarioConfig(name="tiny-storage", num_targets=300, episode_duration_s=1500.0,
+                         satellite=SatelliteConfig(storage_capacity_gb=0.25))  # 4 small images
+    inst = build_instance(VectorConstellation(cfg, num_envs=1, seed=1, autoreset=False), 0)
+    assert inst.storage_slots.tolist() == [4]
+    assert any("storage binding" in note for note in inst.notes)
+    sch = solve_instance(inst, time_limit_s=2.0)
+    assert 0 < sum(len(s) for s in sch.images) <= 4
+    assert sch.bound >= sch.model_return - 1e-9
+    assert inst.downlink_credit[0] >= 0

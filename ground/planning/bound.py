@@ -47,7 +47,7 @@ def bound_episodes(scenario: ScenarioConfig | str, episodes: int, seed: int = 0,
         notes += list(sch.notes)
         plans.append([[(tgt, float(inst.win_close_s[w])) for w, tgt, _ in sat] for sat in sch.images])
         rows.append({"episode": e, "windows": inst.num_windows, "nodes": inst.num_nodes, "edges": inst.num_edges,
-                     "model_return": sch.model_return, "bound": sch.bound, "gap": sch.gap,
+                     "model_return": sch.model_return, "bound": sch.bound, "gap_model": sch.gap,
                      "images": sum(len(s) for s in sch.images), "iterations": sch.iterations,
                      "solve_s": sch.solve_s, "master": sch.master_status, "notes": notes})
         if progress is not None:
@@ -58,12 +58,20 @@ def bound_episodes(scenario: ScenarioConfig | str, episodes: int, seed: int = 0,
         row["followed"] = sim["followed"]
         row["fillers"] = sim["fillers"]
         row["failures"] = sim["failures"]
+        row["gap"] = relative_gap(row["bound"], row["model_return"], row["sim_return"])
     bounds = np.array([r["bound"] for r in rows])
     return {"scenario": cfg.name, "episodes": episodes, "seed": seed, "time_limit_s": time_limit_s,
             "workers": workers, "per_episode": rows,
             "mean": {key: float(np.mean([r[key] for r in rows]))
-                     for key in ("model_return", "bound", "gap", "sim_return", "solve_s")},
+                     for key in ("model_return", "bound", "gap", "gap_model", "sim_return", "solve_s")},
             "bound": bounds.tolist()}
+
+
+def relative_gap(bound: float, model_return: float, sim_return: float) -> float:
+    """(bound - best feasible) / bound: the plan in the model and its replay in the simulator are
+    both feasible schedules, the better one counts; 0 when the bound is 0."""
+    best = max(model_return, sim_return)
+    return 0.0 if bound <= 0 else max(0.0, (bound - best) / bound)
 
 
 def percent_of_bound(returns, bounds) -> float:

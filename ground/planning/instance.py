@@ -63,7 +63,9 @@ class EpisodeInstance:
     """A scheduling instance of one episode: windows flat over satellites (W,), one graph per satellite.
 
     ``win_lo``/``win_hi``: first and last tick an image may fire in the window.
-    ``storage_slots`` (N,): images each satellite can still store (-1: not binding).
+    ``storage_slots`` (N,): images each satellite can still store (-1: not binding);
+    ``downlink_credit`` (N,): images it could downlink at most (its transmitter on throughout its
+    station contact), credited to the bound only: the plans never downlink.
     """
 
     scenario: str
@@ -79,6 +81,7 @@ class EpisodeInstance:
     win_hi: np.ndarray
     graphs: tuple[SatelliteGraph, ...]
     storage_slots: np.ndarray
+    downlink_credit: np.ndarray
     notes: tuple[str, ...] = field(default=())
 
     @property
@@ -151,12 +154,12 @@ def build_instance(env: VectorConstellation, env_index: int) -> EpisodeInstance:
     hi = np.minimum(_tick_floor(win_close, q), horizon)
     graphs = tuple(_satellite_graph(env, env_index, s, np.flatnonzero(win_sat == s), win_target, win_close, lo, hi)
                    for s in range(env.n))
-    storage_slots, notes = _resources(env, env_index, win_sat)
+    storage_slots, credit, notes = _resources(env, env_index, win_sat)
     return EpisodeInstance(
         scenario=cfg.name, episode=env_index, tick_s=q, num_satellites=env.n,
         priority=env.tgt_priority[env_index].copy(), win_sat=win_sat, win_target=win_target,
         win_open_s=win_open, win_close_s=win_close, win_lo=lo, win_hi=hi, graphs=graphs,
-        storage_slots=storage_slots, notes=notes)
+        storage_slots=storage_slots, downlink_credit=credit, notes=notes)
 
 
 def _window_pairs(idx, win_target, close, lo, hi, q, k):
@@ -293,20 +296,25 @@ def _state_graph(eu, dep, ev, arrive, starts, idx, win_target, win_close, q, k) 
 
 
 def _resources(env, env_index, win_sat):
-    """Images each satellite can still store, and what the resource check found (notes)."""
+    """Images each satellite can still store, images it could downlink, and what the resource
+    check found (notes)."""
     sat = env.sat
     notes = []
+    duration = env.config.episode_duration_s
     free = sat.storage_capacity_bits - env.storage_bits[env_index]
     slots = np.floor(free / sat.image_bits + 1e-9).astype(np.int64)
+    inside = np.clip(env.gs_close, 0, duration) - np.clip(env.gs_open, 0, duration)
+    contact_s = np.where(np.isfinite(env.gs_open), inside, 0.0).sum(1)
+    credit = np.floor(contact_s * sat.downlink_rate_bps / sat.image_bits).astype(np.int64)
     counts = np.bincount(win_sat, minlength=env.n)
     binding = slots < counts
     if binding.any():
-        notes.append("storage binding: at most " + ", ".join(str(int(x)) for x in slots) +
-                     " images per satellite (no downlink in the model)")
+        notes.append("storage binding: plans store at most " + ", ".join(str(int(x)) for x in slots) +
+                     " images per satellite (they never downlink); the bound credits " +
+                     ", ".join(str(int(x)) for x in credit) + " more (every second of station contact downlinking)")
     slots = np.where(binding, slots, -1)
     # energy: binding only if the worst-case drain of a capture-only plan (no sunlight, imager on
     # throughout, a full-rate slew per window) can empty the battery within the episode
-    duration = env.config.episode_duration_s
     worst_power = sat.idle_power_w + sat.kind_power_w[:, 0]
     rate = sat.slew_rate * sat.inertia.max(1) / sat.wheel_inertia  # wheel speed at the peak body rate
     slew_j = 2.0 * 0.5 * sat.wheel_inertia * rate**2 / sat.wheel_e2m
@@ -315,4 +323,4 @@ def _resources(env, env_index, win_sat):
         notes.append("energy may bind (worst-case drain " + ", ".join(f"{d / 3.6e3:.0f}" for d in drain) +
                      " Wh vs battery " + ", ".join(f"{b / 3.6e3:.0f}" for b in env.battery_j[env_index]) +
                      " Wh): not modelled, the replay shows whether the plan survives")
-    return slots, tuple(notes)
+    return slots, credit, tuple(notes)

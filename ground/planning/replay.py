@@ -5,8 +5,9 @@ capture it is doing (the simulator continues it), else picks its next planned ta
 its K-slot opportunity list; planned targets whose window has closed or that the team has
 already imaged are skipped. When the next planned target is not on the list yet, the satellite
 captures the earliest-closing listed target instead (a filler: an image never lowers the
-return, it only costs time) if its storage holds the filler and every image still planned,
-else it charges (as it does when the list is empty).
+return, it only costs time) if its storage holds the filler and every image still planned;
+with full storage inside a station window it downlinks, else it charges (as it does when the
+list is empty).
 """
 
 from __future__ import annotations
@@ -85,4 +86,7 @@ def _decide(env: VectorConstellation, e: int, s: int, plan, pos, listed: np.ndar
     if (listed >= 0).any() and room >= env.sat.image_bits[s] * (len(plan) - pos[e, s] + 1):
         fillers[e] += 1
         return int(np.flatnonzero(listed >= 0)[0])
+    in_contact = ((env.gs_open[s] <= t) & (t < env.gs_close[s])).any()
+    if room < env.sat.image_bits[s] and in_contact and env.storage_bits[e, s] > 0:
+        return Action.DOWNLINK.index(env.k)
     return charge

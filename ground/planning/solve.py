@@ -5,13 +5,15 @@ Model (on the time-indexed graphs of :mod:`ground.planning.instance`): choose on
 (its images in order, each edge the simulator's own transition), maximising the priority of the
 targets imaged, subject to the *coupling* constraints: one image per target per team (across
 satellites and within one satellite's path) and, where binding, each satellite's storage
-(images <= images it can still store). Without the coupling the problem splits into one longest
+(images <= images it can still store; the bound adds what it could downlink at most, the
+schedules never downlink). Without the coupling the problem splits into one longest
 path per satellite on a DAG, solved exactly by dynamic programming.
 
 - Bound: the Lagrangian dual. With multipliers lambda >= 0 per target and mu >= 0 per satellite,
-  L = sum_s longest_path_s(p - lambda - mu_s) + sum lambda + sum_s mu_s slots_s >= every feasible
-  schedule's return (weak duality), valid at every iteration; subgradient steps (Polyak) lower it.
-- Schedules: every iteration builds a feasible team schedule satellite by satellite (each
+  L = sum_s longest_path_s(p - lambda - mu_s) + sum lambda + sum_s mu_s (slots_s + credit_s)
+  >= every feasible schedule's return (weak duality), valid at every iteration; subgradient steps
+  (Polyak) lower it.
+- Schedules: every few iterations build a feasible team schedule satellite by satellite (each
   satellite's longest path with the targets its predecessors took priced 0, cut to its storage),
   and keeps every satellite path as a column. CP-SAT then solves the master problem over the
   columns (at most one per satellite, each target at most once, storage), seeded with the best
@@ -106,8 +108,9 @@ def solve_instance(inst: EpisodeInstance, time_limit_s: float, workers: int = 1,
     slots = inst.storage_slots
     binding = slots >= 0
     lam = np.zeros(prio.size)
-    nu = np.zeros(inst.num_satellites)  # storage multipliers of (images / slots <= 1): same scale as lam
-    per_slot = np.where(binding, 1.0 / np.maximum(slots, 1), 0.0)
+    # storage multipliers of (images / (slots + downlink credit) <= 1): the same scale as lam
+    nu = np.zeros(inst.num_satellites)
+    per_slot = np.where(binding, 1.0 / np.maximum(slots + inst.downlink_credit, 1), 0.0)
     best_bound, best_ret, best_paths = np.inf, 0.0, [[] for _ in pricers]
     columns: list[set[tuple[int, ...]]] = [set() for _ in pricers]
     theta, stall, it = 1.0, 0, 0
