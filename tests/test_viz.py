@@ -154,3 +154,26 @@ def test_report_has_tables_map_and_gantt(tmp_path, episode):
         if f.suffix == ".png":
             img = _pixels(f)
             assert img.std() > 10, f.name
+
+
+def test_real_time_marks_from_the_episode_record(tmp_path):
+    from ground.sitl.driver import EpisodeRecord
+    from ground.sitl.fallback import Fallback
+    from ground.viz.mission import satellite_marks
+
+    ep = EpisodeRecord(seed=0, time_s=[0.0, 10.0, 20.0, 30.0])
+    ep.actions = [np.array([6, 6])] * 4
+    ep.missed = [np.array([False, False]), np.array([True, False]), np.array([False, False]),
+                 np.array([False, False])]
+    ep.late = [np.array([False, True]), np.array([False, False]), np.array([False, False]),
+               np.array([False, True])]
+    ep.fallback = [np.array([Fallback.COMMANDED, Fallback.HELD]), np.array([Fallback.SAFE, Fallback.COMMANDED]),
+                   np.array([Fallback.COMMANDED, Fallback.HELD]), np.array([Fallback.COMMANDED] * 2)]
+    ep.stats = {"sim_time_s": 40.0}
+    m0, m1 = satellite_marks(ep, kills=[(1, 15.0)])
+    assert (m0.missed, m0.late, m0.held, m0.safe_fallback, m0.restarts) == ([10.0], [], [], [10.0], [])
+    assert (m1.missed, m1.late, m1.held, m1.safe_fallback, m1.restarts) == ([], [0.0, 30.0], [0.0, 20.0], [], [20.0])
+    ep.eclipses, ep.stations = [[], []], [[], []]
+    ep.battery_fraction = ep.storage_fraction = ep.wheel_fraction = [np.array([1.0, 1.0])] * 4
+    assert plot_fleet_gantt(tmp_path / "g.png", ep, 4, 40.0, [m0, m1]).stat().st_size > 5000
+    assert plot_satellite_timeline(tmp_path / "t.png", ep, 1, 4, 40.0, m1).stat().st_size > 5000

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ground.sitl.fallback import Fallback
 from ground.viz.maps import MapLayers, episode_target_layers, plot_world_map
 from ground.viz.timeline import (
     SatelliteMarks,
@@ -29,6 +30,14 @@ def episode_end_s(ep) -> float:
     return max(end, float(ep.time_s[-1]) if ep.time_s else 0.0)
 
 
+def _times_where(time_s, per_step, sat: int, test) -> list[float]:
+    """Decision times where ``test`` holds for satellite ``sat`` of a per-step (T, N) record (none if absent)."""
+    if not per_step or len(per_step) != len(time_s):
+        return []
+    values = np.asarray(per_step).reshape(len(time_s), -1)[:, sat]
+    return [float(t) for t, hit in zip(time_s, test(values), strict=True) if hit]
+
+
 def satellite_marks(ep, event_logs: dict[int, Path] | None = None,
                     kills: list[tuple[int, float]] | None = None) -> list[SatelliteMarks]:
     """Per-satellite marks of an episode: missed decisions, restarts after the ``kills``
@@ -40,8 +49,11 @@ def satellite_marks(ep, event_logs: dict[int, Path] | None = None,
         log = (event_logs or {}).get(i)
         m = marks_from_event_log(log, end) if log is not None else SatelliteMarks()
         m.restarts = restart_times(sorted(t for sat, t in (kills or []) if sat == i), ep.time_s)
-        missed = np.asarray(ep.missed, dtype=bool).reshape(len(ep.time_s), -1)[:, i] if ep.missed else []
-        m.missed = [float(t) for t, miss in zip(ep.time_s, missed, strict=False) if miss]
+        m.missed = _times_where(ep.time_s, getattr(ep, "missed", None), i, lambda v: v.astype(bool))
+        m.late = _times_where(ep.time_s, getattr(ep, "late", None), i, lambda v: v.astype(bool))
+        fallback = getattr(ep, "fallback", None)  # real-time missions: a Fallback per step
+        m.held = _times_where(ep.time_s, fallback, i, lambda v: v == Fallback.HELD)
+        m.safe_fallback = _times_where(ep.time_s, fallback, i, lambda v: v == Fallback.SAFE)
         marks.append(m)
     return marks
 

@@ -8,8 +8,9 @@ safe mode marked.
 
 Both mark, where the mission recorded them (:class:`SatelliteMarks`): safe-mode spans (hatched),
 flight-process restarts (a vertical line), fault events (red ticks, e.g. a rejected snapshot or
-a lost link) and missed decisions (a command that never arrived: red crosses). Times are
-mission time [min] on the x axis.
+a lost link), missed decisions (a command that never arrived: red crosses) and, in a real-time
+mission, late commands (orange triangles), held tasks (grey dots) and safe fallbacks to charge
+(red squares). Times are mission time [min] on the x axis.
 """
 
 from __future__ import annotations
@@ -27,6 +28,12 @@ from interfaces.actions import action_names
 FAULT_SEVERITIES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING")
 """Flight events at least this severe are drawn as fault ticks (safe-mode events are drawn as spans)."""
 _SAFE_EVENTS = ("SAFE_MODE_ENTERED", "SAFE_MODE_EXITED")
+_MISSED = {"marker": "x", "color": "#c0392b", "ms": 5, "mew": 1.2, "at": 0.5, "label": "missed decision"}
+_LATE = {"marker": "v", "color": "#e67e22", "mec": "black", "mew": 0.4, "ms": 5, "at": 0.3,
+         "label": "late command (real time)"}
+_HELD = {"marker": "o", "color": "0.35", "ms": 3, "at": 0.7, "label": "task held, no command (real time)"}
+_SAFE_FALLBACK = {"marker": "s", "color": "none", "mec": "#c0392b", "mew": 1.0, "ms": 5, "at": 0.85,
+                  "label": "safe fallback to charge (real time)"}
 
 
 @dataclass
@@ -37,6 +44,9 @@ class SatelliteMarks:
     safe_spans: list[tuple[float, float]] = field(default_factory=list)
     faults: list[tuple[float, str]] = field(default_factory=list)  # (time, event name)
     missed: list[float] = field(default_factory=list)  # decisions whose command never arrived
+    late: list[float] = field(default_factory=list)  # real time: command after its decision window
+    held: list[float] = field(default_factory=list)  # real time: no command in time, previous task went on
+    safe_fallback: list[float] = field(default_factory=list)  # real time: no command in time, charged
 
 
 def _time(value) -> float:
@@ -125,9 +135,12 @@ def _draw_marks(ax, marks: SatelliteMarks, y0: float, height: float) -> None:
     if marks.faults:
         ft = np.array([f[0] for f in marks.faults]) / 60
         ax.plot(ft, np.full(ft.size, y0 + height * 0.05), "|", color="#c0392b", ms=9, mew=1.2, zorder=5)
-    if marks.missed:
-        mt = np.array(marks.missed) / 60
-        ax.plot(mt, np.full(mt.size, y0 + height * 0.5), "x", color="#c0392b", ms=5, mew=1.2, zorder=6)
+    for times, style in ((marks.missed, _MISSED), (marks.late, _LATE), (marks.held, _HELD),
+                         (marks.safe_fallback, _SAFE_FALLBACK)):
+        if times:
+            tt = np.array(times) / 60
+            ax.plot(tt, np.full(tt.size, y0 + height * style["at"]), ls="none", zorder=6,
+                    **{k: v for k, v in style.items() if k not in ("at", "label")})
 
 
 def _mark_handles(any_marks: SatelliteMarks) -> list:
@@ -144,8 +157,10 @@ def _mark_handles(any_marks: SatelliteMarks) -> list:
         names = sorted({f[1] for f in any_marks.faults})
         text = ", ".join(names[:3]) + (" ..." if len(names) > 3 else "")
         handles.append(Line2D([], [], color="#c0392b", marker="|", ls="none", ms=9, label=f"fault event ({text})"))
-    if any_marks.missed:
-        handles.append(Line2D([], [], color="#c0392b", marker="x", ls="none", label="missed decision"))
+    for times, style in ((any_marks.missed, _MISSED), (any_marks.late, _LATE), (any_marks.held, _HELD),
+                         (any_marks.safe_fallback, _SAFE_FALLBACK)):
+        if times:
+            handles.append(Line2D([], [], ls="none", **{k: v for k, v in style.items() if k != "at"}))
     return handles
 
 
@@ -156,6 +171,9 @@ def _merged(marks: list[SatelliteMarks]) -> SatelliteMarks:
         out.safe_spans += m.safe_spans
         out.faults += m.faults
         out.missed += m.missed
+        out.late += m.late
+        out.held += m.held
+        out.safe_fallback += m.safe_fallback
     return out
 
 
@@ -212,7 +230,10 @@ def plot_fleet_gantt(path: str | Path, ep, k: int, end_s: float,
     n = acts.shape[1]
     marks = marks or [SatelliteMarks() for _ in range(n)]
     start, dur = decision_spans(t, end_s)
-    fig, ax = plt.subplots(figsize=(11, 1.0 + 0.6 * max(n, 1)))
+    handles = [Patch(color=c, label=nm) for nm, c in zip(names, colors, strict=True)] + _mark_handles(_merged(marks))
+    legend_in = 0.22 * math.ceil(len(handles) / 6) + 0.1  # legend height below the axes [inch]
+    height = 1.6 + 0.6 * max(n, 1) + legend_in
+    fig, ax = plt.subplots(figsize=(11, height))
     for i in range(n):
         for a in range(len(names)):
             sel = acts[:, i] == a
@@ -226,7 +247,6 @@ def plot_fleet_gantt(path: str | Path, ep, k: int, end_s: float,
     ax.set_xlabel("mission time [min]")
     ax.grid(axis="x", alpha=0.3)
     ax.set_title("actions per satellite")
-    handles = [Patch(color=c, label=nm) for nm, c in zip(names, colors, strict=True)] + _mark_handles(_merged(marks))
     fig.legend(handles=handles, fontsize=7, loc="lower center", ncol=min(len(handles), 6), frameon=False)
-    fig.tight_layout(rect=(0, 0.06 + 0.05 * (len(handles) > 6), 1, 1))
+    fig.tight_layout(rect=(0, legend_in / height, 1, 1))
     return save_png(fig, path)
