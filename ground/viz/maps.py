@@ -68,7 +68,8 @@ def plot_world_map(path: str | Path, layers: MapLayers, title: str = "mission ma
     draw_land(ax)
     n = layers.num_satellites or (len(layers.tracks) if layers.tracks is not None else 0)
     if layers.others is not None and len(layers.others):
-        ax.scatter(layers.others[:, 1], layers.others[:, 0], s=2, color="0.55", alpha=0.35, lw=0, zorder=2,
+        size = float(np.clip(4000.0 / len(layers.others), 2.0, 12.0))  # a few targets: large enough to see
+        ax.scatter(layers.others[:, 1], layers.others[:, 0], s=size, color="0.55", alpha=0.5, lw=0, zorder=2,
                    label=f"never in view ({len(layers.others)})")
     if layers.missed is not None and len(layers.missed):
         ax.scatter(layers.missed[:, 1], layers.missed[:, 0], s=14, marker="x", color="#c0392b", lw=0.9, zorder=3,
