@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ground.experiments import aggregate, plots
-from ground.experiments.scheduler import RunSpec, expand
-from ground.experiments.studies import STUDIES, get_study, load_budget
+from ground.experiments.studies import STUDIES, get_study, load_study
+from ground.experiments.sweepfile import Trial
 from sim.config import ConfigError
 
 
@@ -31,35 +31,40 @@ def _write_metrics(path: Path, steps, recent, ret=None, fail=None, episodes=None
 
 def test_budgets_smoke_full_and_file(tmp_path):
     for name in STUDIES:
-        smoke, full = load_budget(name, "smoke"), load_budget(name, "full")
+        smoke, full = load_study(name, "smoke"), load_study(name, "full")
         assert len(full.seeds) >= 3 and full.total_env_steps >= 20_000
-        assert smoke.total_env_steps < 1000 and smoke.scenario["num_targets"] == 300
+        assert smoke.total_env_steps < 1000 and smoke.scenario_overrides["num_targets"] == 300
+        assert full.train["checkpoint_every"] == 5 and smoke.train["checkpoint_every"] == 1
     f = tmp_path / "mine.toml"
-    f.write_text('seeds = [4, 5, 6]\ntotal_env_steps = 999\n[defaults]\ntrain = { num_envs = 2 }\n'
-                 '[multi]\ntotal_env_steps = 777\ntrain = { rollout_steps = 8 }\n')
-    b = load_budget("multi", f)
-    assert b.seeds == (4, 5, 6) and b.total_env_steps == 777 and b.train == {"num_envs": 2, "rollout_steps": 8}
-    assert load_budget("coordination", f).total_env_steps == 999
-    f.write_text("seeds = [1]\ntotal_env_steps = 5\nbogus = 1\n")
+    f.write_text('seeds = [4, 5, 6]\ntrain = { total_env_steps = 999, num_envs = 2 }\n'
+                 '[multi]\ntrain = { total_env_steps = 777, rollout_steps = 8 }\n')
+    b = load_study("multi", f)
+    assert b.seeds == (4, 5, 6) and b.total_env_steps == 777
+    assert {k: b.train[k] for k in ("num_envs", "rollout_steps", "hidden")} == {"num_envs": 2, "rollout_steps": 8,
+                                                                              "hidden": [64, 64]}
+    assert load_study("coordination", f).total_env_steps == 999
+    f.write_text("seeds = [1]\nbogus = 1\n")
     with pytest.raises(ConfigError, match="bogus"):
-        load_budget("multi", f)
+        load_study("multi", f)
     with pytest.raises(ConfigError, match="unknown study"):
         get_study("nope")
     with pytest.raises(ConfigError, match="configuration"):
-        load_budget("multi", "medium")
+        load_study("multi", "medium")
 
 
 def test_grid_shapes_and_run_dirs(tmp_path):
     sizes = {"single-resources": 5 * 1, "single-randomness": 6 * 1, "multi": 4 * 4, "coordination": 1 * 4}
     for name, cells in sizes.items():
-        specs = expand(get_study(name), load_budget(name, "full"), tmp_path)
-        assert len(specs) == 3 * cells
-        assert len({s.run_dir for s in specs}) == len(specs)
-    a = expand(get_study("single-resources"), load_budget("single-resources", "full"), tmp_path)
-    b = expand(get_study("single-randomness"), load_budget("single-randomness", "full"), tmp_path)
-    shared = {s.run_dir for s in a} & {s.run_dir for s in b}
-    assert len(shared) == 3  # the default-condition runs are trained once for both studies
-    assert all(s.evaluate for s in expand(get_study("coordination"), load_budget("coordination", "smoke"), tmp_path))
+        trials = load_study(name, "full").trials(tmp_path)
+        assert len(trials) == 3 * cells
+        assert len({t.run_dir for t in trials}) == len(trials)
+        assert all(t.run_dir.parent.parent == tmp_path for t in trials)  # <out>/<scenario>/<algo>-s<seed>-<hash>
+    a = load_study("single-resources", "full").trials(tmp_path)
+    b = load_study("single-randomness", "full").trials(tmp_path)
+    assert len({t.name for t in a} & {t.name for t in b}) == 3  # the default condition is the same run in both
+    assert all(t.evaluate for t in load_study("coordination", "smoke").trials(tmp_path))
+    assert get_study("multi").algos == ("cppo", "ippo", "mappo", "happo")
+    assert get_study("single-randomness").reference == "default" and get_study("coordination").evaluate_actions
 
 
 def test_run_stats_numbers():
@@ -120,22 +125,24 @@ def test_write_all_and_figures(tmp_path, monkeypatch):
 
     monkeypatch.setattr("ground.experiments.baselines.play", fake_play)
     for name in ("multi", "coordination", "single-resources"):
-        study, budget = get_study(name), load_budget(name, "smoke")
-        specs = expand(study, budget, tmp_path / "runs")
+        study, sweep = get_study(name), load_study(name, "smoke")
+        specs = sweep.trials(tmp_path / "runs")
         for i, spec in enumerate(specs):
             base = 30.0 + i
             _write_metrics(spec.run_dir / "metrics.csv", [100, 18_000, 25_000], [base, base + 1, base + 2])
             if spec.evaluate:
                 _write_eval(spec)
         out = tmp_path / "results" / name
-        paths = aggregate.write_all(study, budget, specs, out, tmp_path / "cache", log=lambda m: None)
+        paths = aggregate.write_all(specs, out, tmp_path / "cache", sweep.curve_bins, sweep.total_env_steps,
+                                    sweep.baseline_episodes, log=lambda m: None)
         summary = {(r["condition"], r["algo"]): r for r in aggregate.read_csv(paths["summary"])}
-        first: RunSpec = specs[0]
+        first: Trial = specs[0]
         same = [j for j, s in enumerate(specs) if (s.condition.key, s.algo) == (first.condition.key, first.algo)]
         finals = [32.0 + j for j in same]
         row = summary[(first.condition.key, first.algo)]
         assert float(row["final_return_mean"]) == pytest.approx(np.mean(finals))
         assert float(row["final_return_std"]) == pytest.approx(np.std(finals))
+        assert float(row["final_return_ci95"]) == pytest.approx(12.706 * np.std(finals, ddof=1) / np.sqrt(2))
         assert float(row["return_20k_mean"]) == pytest.approx(np.mean(finals) - 1)
         assert float(row["random_return"]) == 10.0 and float(row["greedy_return"]) == 20.0
         assert (out / "run_curves" / first.condition.key / f"{first.algo}-s{first.seed}.csv").exists()
@@ -149,11 +156,12 @@ def test_write_all_and_figures(tmp_path, monkeypatch):
             coord = aggregate.read_csv(paths["coordination"])
             assert float(coord[0]["duplicate_share"]) == pytest.approx(0.25)
     n_calls = len(baseline_calls)
-    aggregate.write_all(study, budget, specs, out, tmp_path / "cache", log=lambda m: None)
+    aggregate.write_all(specs, out, tmp_path / "cache", sweep.curve_bins, sweep.total_env_steps,
+                        sweep.baseline_episodes, log=lambda m: None)
     assert len(baseline_calls) == n_calls  # baselines are cached
 
 
-def _write_eval(spec: RunSpec) -> None:
+def _write_eval(spec: Trial) -> None:
     import json
 
     counts = np.zeros((4, 7), dtype=int)
@@ -164,6 +172,33 @@ def _write_eval(spec: RunSpec) -> None:
     ev = {"action_counts": counts.tolist(), "action_freq": freq.tolist(), "images_per_satellite": [4, 4, 4, 4],
           "per_episode": [{"return": 5.0, "unique_captures": 3.0, "captures": 4.0, "failures": 0.0}] * 2}
     (spec.run_dir / "eval_actions.json").write_text(json.dumps(ev))
+
+
+def test_confidence_interval():
+    assert aggregate.ci95([1.0]) != aggregate.ci95([1.0])  # nan: one seed has no interval
+    x = [1.0, 2.0, 3.0, 4.0, 5.0]
+    assert aggregate.ci95(x) == pytest.approx(2.776 * np.std(x, ddof=1) / np.sqrt(5))
+    assert aggregate.ci95([1.0, np.nan, 3.0]) == pytest.approx(12.706 * np.std([1, 3], ddof=1) / np.sqrt(2))
+    assert aggregate.t_quantile_975(1000) == pytest.approx(1.962, abs=1e-3)  # exact: 1.9623
+    assert aggregate.t_quantile_975(60) == pytest.approx(2.000, abs=1e-3)  # exact: 2.0003
+
+
+def test_sweep_figure(tmp_path, monkeypatch):
+    """Any sweep's learning-curve figure: a panel per scenario, a curve per condition."""
+    from ground.experiments.sweepfile import load_sweep
+
+    monkeypatch.setattr("ground.experiments.baselines.play", lambda scen, policy, episodes, seed=0: {
+        "episodes": episodes, "mean": dict.fromkeys(("return", "unique_captures", "failures", "steps"), 1.0),
+        "std": dict.fromkeys(("return", "unique_captures", "failures", "steps"), 0.0)})
+    sweep = load_sweep("smoke")
+    trials = sweep.trials(tmp_path / "runs")
+    for i, t in enumerate(trials):
+        _write_metrics(t.run_dir / "metrics.csv", [128, 256], [1.0 + i, 2.0 + i])
+    aggregate.write_all(trials, tmp_path / "report", tmp_path / "cache", 2, None, 4, log=lambda m: None)
+    path = plots.plot_sweep(trials, tmp_path / "report", "smoke")
+    assert path.exists() and path.stat().st_size > 5000
+    rows = aggregate.read_csv(tmp_path / "report" / "summary.csv")
+    assert [r["condition"] for r in rows] == ["single,actor_lr=0.0005", "single,actor_lr=0.001"]
 
 
 def test_nan_safe_formatting():

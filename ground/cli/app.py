@@ -15,7 +15,8 @@ def _register_optional() -> None:
     import importlib
 
     for module in ("ground.cli.sim", "ground.cli.train", "ground.cli.export", "ground.cli.sitl",
-                   "ground.cli.experiment", "ground.cli.deploy", "ground.cli.crosscheck", "ground.cli.bound"):
+                   "ground.cli.experiment", "ground.cli.sweep", "ground.cli.deploy", "ground.cli.crosscheck",
+                   "ground.cli.bound"):
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:

@@ -1,80 +1,80 @@
 """``eomarl experiment STUDY``: the paper's studies as commands (see :mod:`ground.experiments`).
 
-Each command runs a grid of training runs (condition x algorithm x seed) as separate
-processes, ``--jobs`` at a time, skipping finished runs and resuming interrupted ones, then
-writes CSVs and PNG figures into ``--out`` (default ``results/STUDY``). Budgets:
-``--config smoke`` (CI), ``--config full`` (the committed results) or a TOML budget file
-(layout of ``ground/configs/studies.toml``).
+Each command runs the study's sweep file (``ground/configs/sweeps/STUDY.toml``: condition x
+algorithm x seed) on Ray Tune like ``eomarl sweep`` (a local Ray by default, ``--address``
+joins a cluster; finished trials are skipped, interrupted ones resume), then writes CSVs and
+PNG figures in the paper's layouts into ``--out`` (default ``results/STUDY``). Budgets:
+``--config smoke`` (CI), ``--config full`` (the committed results) or a TOML file of sweep
+keys laid over the full budget (flat, or in a ``[STUDY]`` table).
 """
 
 from __future__ import annotations
 
-import functools
-import sys
+import math
 from pathlib import Path
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
-from ground.cli.common import fail, input_file, number, output_dir
-from interfaces.errors import EomarlError
+from ground.cli.common import console, friendly, input_file, number, output_dir
+from ground.cli.sweep import outcome_table, run_with_progress
 
-console = Console(width=None if sys.stdout.isatty() else 160)
-experiment_app = typer.Typer(help="Reproduce the paper's studies: training grids, CSVs and figures.",
+experiment_app = typer.Typer(help="Reproduce the paper's studies on Ray: training grids, CSVs and figures.",
                              no_args_is_help=True)
+_friendly = friendly("finished runs and checkpoints are kept; rerun to continue")
 
 
-def _friendly(fn):
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except EomarlError as exc:
-            fail(exc)
-        except KeyboardInterrupt:
-            console.print("[yellow]interrupted[/]: finished runs and checkpoints are kept; rerun to continue")
-            raise typer.Exit(code=130) from None
-
-    return wrapper
+def _num(text: str, spec: str = ".1f") -> str:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        return "-"
+    return format(value, spec) if math.isfinite(value) else "-"
 
 
-def _run(name: str, config: str, jobs: int, out: Path | None, runs: Path | None, no_train: bool) -> None:
-    from ground.experiments import run_study
+def _run(name: str, config: str, jobs: int | None, out: Path | None, runs: Path | None, no_train: bool,
+         address: str | None) -> None:
+    from ground.experiments import load_study, run_study
     from ground.experiments.aggregate import read_csv
 
-    result = run_study(name, config, jobs=jobs, out=out, runs_root=runs, train=not no_train,
-                       log=lambda m: console.print(m, highlight=False))
-    b = result.budget
-    console.print(f"[bold]{name}[/] ({b.config}): {len(result.outcomes)} runs, {b.total_env_steps:,} env steps "
-                  f"each, seeds {list(b.seeds)}; outputs in {result.out}")
-    table = Table(title=f"{name}: final return (mean ± std over seeds)")
-    for col in ("condition", "algo", "seeds", "final return", "at 20k", "fail rate", "random", "greedy", "wall s"):
+    sweep = load_study(name, config)
+    result = run_with_progress(
+        lambda on_event: run_study(name, config, out=out, runs_root=runs, train=not no_train, max_concurrent=jobs,
+                                   address=address, log=lambda m: console.print(m), on_event=on_event),
+        sweep.metric)
+    console.print(f"[bold]{name}[/] ({result.config}): {len(result.outcomes)} runs, "
+                  f"{sweep.total_env_steps or 0:,} env steps each, seeds {list(sweep.seeds)}; runs in {result.runs}, "
+                  f"outputs in {result.out}")
+    table = Table(title=f"{name}: final return (mean ± std over seeds, 95% CI)")
+    for col in ("condition", "algo", "seeds", "final return", "95% CI ±", "at 20k", "fail rate", "random", "greedy",
+                "wall s"):
         table.add_column(col, justify="right" if col not in ("condition", "algo") else "left")
     for r in read_csv(result.files["summary"]):
         table.add_row(r["condition"], r["algo"], r["n_seeds"],
-                      f"{float(r['final_return_mean']):.1f} ± {float(r['final_return_std']):.1f}",
-                      f"{float(r['return_20k_mean'] or 'nan'):.1f}", f"{float(r['train_failure_rate'] or 'nan'):.2f}",
-                      f"{float(r['random_return']):.1f}", f"{float(r['greedy_return']):.1f}",
-                      f"{float(r['wall_s_mean']):.0f}")
+                      f"{_num(r['final_return_mean'])} ± {_num(r['final_return_std'])}", _num(r["final_return_ci95"]),
+                      _num(r["return_20k_mean"]), _num(r["train_failure_rate"], ".2f"), _num(r["random_return"]),
+                      _num(r["greedy_return"]), _num(r["wall_s_mean"], ".0f"))
     console.print(table)
     for path in result.figures:
         console.print(f"wrote {path}")
     if result.failed:
-        for o in result.failed:
-            console.print(f"[bold red]{o.result}:[/] {o.spec.run_id} ({o.spec.run_dir}/worker.log)")
+        from ground.experiments.runner import SweepResult
+
+        console.print(outcome_table(SweepResult(sweep, result.runs, result.failed), f"{name}: failed runs"))
         raise typer.Exit(code=1)
-    if not result.complete:
-        console.print("[yellow]some runs are unfinished[/]: rerun the same command to continue them")
+    if no_train and any(o.before not in ("done", "stopped") for o in result.outcomes):
+        console.print("[yellow]some runs are unfinished[/]: run without --no-train to continue them")
 
 
 def _command(name: str, doc: str):
     @_friendly
     def command(
-        config: str = typer.Option("smoke", "--config", help="smoke | full | path to a budget .toml"),
-        jobs: int = typer.Option(2, "--jobs", help="training processes at once (>= 1)"),
+        config: str = typer.Option("smoke", "--config", help="smoke | full | path to a .toml of sweep keys"),
+        jobs: int = typer.Option(None, "--jobs", "--max-concurrent",
+                                 help="trials at once, >= 1 (default: as the Ray cluster's CPUs allow)"),
+        address: str = typer.Option(None, "--address", help="join a Ray cluster: auto | HOST:PORT (default: local)"),
         out: Path = typer.Option(None, "--out", help=f"output folder (default results/{name})"),
-        runs: Path = typer.Option(None, "--runs", help="run directories root (default runs/experiments/CONFIG)"),
+        runs: Path = typer.Option(None, "--runs", help="run directories root (default runs/experiments)"),
         no_train: bool = typer.Option(False, "--no-train", help="only aggregate and plot the runs that exist"),
     ) -> None:
         if config not in ("smoke", "full"):
@@ -82,7 +82,7 @@ def _command(name: str, doc: str):
         number(jobs, "--jobs", ge=1, integer=True)
         output_dir(out, "--out")
         output_dir(runs, "--runs")
-        _run(name, config, jobs, out, runs, no_train)
+        _run(name, config, jobs, out, runs, no_train, address)
 
     command.__doc__ = doc
     command.__name__ = name.replace("-", "_")
@@ -100,5 +100,5 @@ for _name, _doc in _DOCS.items():
 
 
 def register(app: typer.Typer) -> None:
-    """Add the ``experiment`` command group to ``app`` (the lead's ``eomarl`` CLI)."""
+    """Add the ``experiment`` command group to ``app`` (the ``eomarl`` CLI)."""
     app.add_typer(experiment_app, name="experiment")

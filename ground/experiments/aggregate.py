@@ -1,4 +1,8 @@
-"""Turn a study's run directories into the CSV files under ``results/STUDY/``.
+"""Turn a sweep's run directories into CSV files (``results/STUDY/`` or ``SWEEP/report/``).
+
+A *condition* is everything of a trial but its seed and algorithm (a scenario, and for
+generic sweeps the swept hyperparameter values); statistics are over seeds per (condition,
+algorithm).
 
 Files (all plain CSV, one header row):
 
@@ -18,7 +22,9 @@ Files (all plain CSV, one header row):
     unique_captures_mean, failures_mean, steps_mean.
 ``summary.csv``
     one row per condition x algorithm: final return (mean return of the training episodes
-    that ended in the last 20 % of the env-step budget) mean/std over seeds, the same for
+    that ended in the last 20 % of the env-step budget) mean/std over seeds (population std)
+    and the half-width of its 95 % confidence interval (Student t, sample std, n - 1
+    degrees of freedom; blank for one seed), the same mean/std for
     the episodes that ended in (16k, 20k] env steps (the end of the paper's x axis), the
     number of *drops* per run (updates after the first 10 % whose ep_return falls below
     85 % of the previous update's rolling return), the training failure rate (share of all
@@ -47,8 +53,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ground.experiments.scheduler import EVAL_FILE, RunSpec, config_hash
-from ground.experiments.studies import Budget, Study
+from ground.experiments.sweepfile import Trial, config_hash
+from ground.experiments.worker import EVAL_FILE, run_status
 from ground.rl import checkpoint as ckpt
 
 RUN_COLUMNS = ("env_steps", "wall_s", "episodes", "ep_return", "ep_return_recent", "ep_unique_captures",
@@ -105,6 +111,31 @@ def _nanstd(x) -> float:
     return float(np.nanstd(x)) if np.isfinite(x).any() else math.nan
 
 
+# two-sided 95 % quantiles of Student's t for 1..30 degrees of freedom (any statistics table,
+# e.g. NIST/SEMATECH e-Handbook of Statistical Methods, table 1.3.6.7.2)
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+         2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def t_quantile_975(dof: int) -> float:
+    """The 97.5 % quantile of Student's t with ``dof`` degrees of freedom (dof > 30: interpolated
+    in 1/dof towards the normal 1.960, within 0.001 of the exact value)."""
+    if dof < 1:
+        return math.nan
+    if dof <= 30:
+        return _T975[dof - 1]
+    return 1.960 + (_T975[-1] - 1.960) * 30.0 / dof
+
+
+def ci95(x) -> float:
+    """Half-width of the 95 % confidence interval of the mean of the finite values of ``x``."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) < 2:
+        return math.nan
+    return float(t_quantile_975(len(x) - 1) * np.std(x, ddof=1) / math.sqrt(len(x)))
+
+
 # ---------------------------------------------------------------------- per run
 def episodes_per_update(m: dict[str, np.ndarray]) -> np.ndarray:
     eps = m["episodes"]
@@ -159,7 +190,7 @@ def run_stats(m: dict[str, np.ndarray]) -> dict:
     }
 
 
-def copy_run_curves(specs: list[RunSpec], out: Path) -> dict[tuple[str, str, int], dict[str, np.ndarray]]:
+def copy_run_curves(specs: list[Trial], out: Path) -> dict[tuple[str, str, int], dict[str, np.ndarray]]:
     """Write run_curves/<condition>/<algo>-s<seed>.csv for every run that has metrics; returns them."""
     curves = {}
     for spec in specs:
@@ -211,26 +242,36 @@ CURVE_HEADER = ("condition", "algo", "env_steps", "n_seeds", "episodes", "return
 
 
 # ---------------------------------------------------------------------- baselines
-def baselines(study: Study, budget: Budget, cache_dir: Path, log=print) -> list[tuple]:
-    """Random and greedy returns per condition, cached in ``cache_dir`` by scenario and simulator source hash."""
+def conditions_of(trials: list[Trial]) -> list[Trial]:
+    """The first trial of every condition, in sweep order."""
+    seen: dict[str, Trial] = {}
+    for t in trials:
+        seen.setdefault(t.condition.key, t)
+    return list(seen.values())
+
+
+def baselines(trials: list[Trial], episodes: int, cache_dir: Path, log=print) -> list[tuple]:
+    """Random and greedy returns per condition (on the trials' own scenario configs), cached in
+    ``cache_dir`` by scenario, episodes and simulator source hash."""
     from ground.experiments.baselines import play
-    from ground.experiments.scheduler import scenario_config
     from ground.experiments.worker import code_version
     from ground.io import write_json_atomic
+    from sim import validate_config
 
     sim_code = code_version()["sim_sha1"]  # a simulator edit invalidates the cache
     rows = []
-    for cond in study.conditions:
-        scen = scenario_config(cond, budget)
+    for first in conditions_of(trials):
+        cond = first.condition
+        scen = validate_config(first.run_config["scenario_config"])
         for policy in ("random", "greedy"):
             key = config_hash({"scenario": scen.model_dump(mode="json"), "policy": policy,
-                               "episodes": budget.baseline_episodes, "seed": 0, "sim": sim_code})
-            path = Path(cache_dir) / f"{cond.scenario}-{policy}-{key}.json"
+                               "episodes": episodes, "seed": 0, "sim": sim_code})
+            path = Path(cache_dir) / f"{scen.name}-{policy}-{key}.json"
             if path.exists():
                 result = json.loads(path.read_text())
             else:
-                log(f"  baseline {policy} on {cond.scenario} ({budget.baseline_episodes} episodes)")
-                result = play(scen, policy, budget.baseline_episodes, seed=0)
+                log(f"  baseline {policy} on {scen.name} ({episodes} episodes)")
+                result = play(scen, policy, episodes, seed=0)
                 write_json_atomic(path, result)
             mean, std = result["mean"], result["std"]
             rows.append((cond.key, cond.scenario, policy, result["episodes"], mean["return"], std["return"],
@@ -242,18 +283,20 @@ BASELINE_HEADER = ("condition", "scenario", "policy", "episodes", "return_mean",
                    "unique_captures_mean", "failures_mean", "steps_mean")
 
 
-def summarise(study: Study, curves, baseline_rows) -> list[tuple]:
+def summarise(trials: list[Trial], curves, baseline_rows) -> list[tuple]:
     base = {(r[0], r[2]): r[4] for r in baseline_rows}
+    algos = list(dict.fromkeys(t.algo for t in trials))
     rows = []
-    for cond in study.conditions:
-        for algo in study.algos:
+    for cond in (t.condition for t in conditions_of(trials)):
+        for algo in algos:
             stats = [run_stats(m) for (c, a, _s), m in sorted(curves.items()) if c == cond.key and a == algo]
             if not stats:
                 continue
             col = {k: [s[k] for s in stats] for k in stats[0]}
             rows.append((
                 cond.key, cond.scenario, algo, len(stats), int(max(col["env_steps"])),
-                _nanmean(col["final"]), _nanstd(col["final"]), _nanmean(col["at_20k"]), _nanstd(col["at_20k"]),
+                _nanmean(col["final"]), _nanstd(col["final"]), ci95(col["final"]),
+                _nanmean(col["at_20k"]), _nanstd(col["at_20k"]),
                 float(np.mean(col["drops"])), _nanmean(col["failure_rate"]),
                 _nanmean(col["wall_s"]), float(np.nanmax(col["wall_s"])),
                 base.get((cond.key, "random"), math.nan), base.get((cond.key, "greedy"), math.nan),
@@ -262,8 +305,8 @@ def summarise(study: Study, curves, baseline_rows) -> list[tuple]:
 
 
 SUMMARY_HEADER = ("condition", "scenario", "algo", "n_seeds", "env_steps", "final_return_mean", "final_return_std",
-                  "return_20k_mean", "return_20k_std", "drops_per_run", "train_failure_rate", "wall_s_mean",
-                  "wall_s_max", "random_return", "greedy_return")
+                  "final_return_ci95", "return_20k_mean", "return_20k_std", "drops_per_run", "train_failure_rate",
+                  "wall_s_mean", "wall_s_max", "random_return", "greedy_return")
 
 
 # ---------------------------------------------------------------------- coordination
@@ -277,7 +320,7 @@ def specialisation(freq: np.ndarray, k: int = 4) -> float:
     return float(np.mean(d)) if d else 0.0
 
 
-def coordination_tables(specs: list[RunSpec]) -> tuple[list[tuple], list[tuple], list[tuple]]:
+def coordination_tables(specs: list[Trial]) -> tuple[list[tuple], list[tuple], list[tuple]]:
     """(action_freq rows, action_freq_mean rows, coordination rows) from the runs' eval files."""
     from interfaces.actions import action_names
 
@@ -326,7 +369,7 @@ RUNS_HEADER = ("condition", "scenario", "algo", "seed", "status", "env_steps", "
                "source_sha1", "sim_sha1", "trainer_sha1")
 
 
-def runs_index(specs: list[RunSpec]) -> list[tuple]:
+def runs_index(specs: list[Trial]) -> list[tuple]:
     """Which run directory each grid cell used, its status and the code it was trained with."""
     rows = []
     for spec in specs:
@@ -340,25 +383,30 @@ def runs_index(specs: list[RunSpec]) -> list[tuple]:
             where = spec.run_dir.resolve().relative_to(Path.cwd().resolve()).as_posix()
         except ValueError:
             where = spec.run_dir.as_posix()
-        rows.append((spec.condition.key, spec.condition.scenario, spec.algo, spec.seed, spec.status(),
+        rows.append((spec.condition.key, spec.condition.scenario, spec.algo, spec.seed,
+                     run_status(spec.run_dir, spec.evaluate is not None),
                      summary.get("env_steps", ""), summary.get("wall_s", ""), where,
                      code.get("commit", ""), code.get("source_sha1", ""), code.get("sim_sha1", ""),
                      code.get("trainer_sha1", "")))
     return rows
 
 
-def write_all(study: Study, budget: Budget, specs: list[RunSpec], out: Path, cache_dir: Path, log=print) -> dict:
-    """Write every CSV of the study into ``out``; returns {name: path}."""
+def write_all(trials: list[Trial], out: Path, cache_dir: Path, curve_bins: int = 20,
+              total_env_steps: int | None = None, baseline_episodes: int = 32, log=print) -> dict:
+    """Write every CSV of a sweep (or study) into ``out``; returns {name: path}.
+
+    ``total_env_steps``: the x range of the binned curves (default: each group's longest run).
+    """
     out = Path(out)
-    curves = copy_run_curves(specs, out)
-    paths = {"runs": write_csv(out / "runs.csv", RUNS_HEADER, runs_index(specs))}
+    curves = copy_run_curves(trials, out)
+    paths = {"runs": write_csv(out / "runs.csv", RUNS_HEADER, runs_index(trials))}
     paths["curves"] = write_csv(out / "curves.csv", CURVE_HEADER,
-                                aggregate_curves(curves, budget.curve_bins, budget.total_env_steps))
-    base = baselines(study, budget, cache_dir, log)
+                                aggregate_curves(curves, curve_bins, total_env_steps))
+    base = baselines(trials, baseline_episodes, cache_dir, log)
     paths["baselines"] = write_csv(out / "baselines.csv", BASELINE_HEADER, base)
-    paths["summary"] = write_csv(out / "summary.csv", SUMMARY_HEADER, summarise(study, curves, base))
-    if study.evaluate_actions:
-        freq, mean, coord = coordination_tables(specs)
+    paths["summary"] = write_csv(out / "summary.csv", SUMMARY_HEADER, summarise(trials, curves, base))
+    if any(t.evaluate for t in trials):
+        freq, mean, coord = coordination_tables(trials)
         paths["action_freq"] = write_csv(out / "action_freq.csv", FREQ_HEADER, freq)
         paths["action_freq_mean"] = write_csv(out / "action_freq_mean.csv", FREQ_MEAN_HEADER, mean)
         paths["coordination"] = write_csv(out / "coordination.csv", COORD_HEADER, coord)

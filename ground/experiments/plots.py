@@ -1,4 +1,7 @@
-"""PNG figures of a study from its CSV files (``results/STUDY/*.csv``), in the paper's layouts.
+"""PNG figures of a sweep or study from its CSV files (``curves.csv``, ``baselines.csv``).
+
+Any sweep (:func:`plot_sweep`): one panel per scenario (a condition's panel), a curve per
+condition x algorithm in it. The paper's studies (:func:`plot_study`), in the paper's layouts:
 
 - single-resources: one panel per resource (battery, storage, baud, image), default vs limited;
 - single-randomness: one panel per randomisation factor, default vs randomised;
@@ -147,6 +150,43 @@ def plot_action_heatmaps(study: Study, out: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_sweep(trials, out: Path, title: str) -> Path:
+    """Learning curves of any sweep: a panel per condition panel, a curve per condition x algorithm.
+
+    The baselines of a panel are drawn in black when all its conditions share them, else in
+    the colour of each condition's first curve.
+    """
+    out = Path(out)
+    curves, base = _curves(out / "curves.csv"), _baselines(out / "baselines.csv")
+    panels: dict[str, list] = defaultdict(list)
+    for t in trials:
+        key = (t.condition, t.algo)
+        if key not in panels[t.condition.panel or t.condition.key]:
+            panels[t.condition.panel or t.condition.key].append(key)
+    names = list(panels)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.5), squeeze=False)
+    axes = list(axes[0])
+    palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, panel in zip(axes, names, strict=True):
+        conds = list(dict.fromkeys(c for c, _ in panels[panel]))
+        shared = len({(base.get((c.key, "random")), base.get((c.key, "greedy"))) for c in conds}) == 1
+        algos = {a for _, a in panels[panel]}
+        refs_drawn: set[str] = set()
+        for i, (cond, algo) in enumerate(panels[panel]):
+            color = palette[i % len(palette)]
+            if (cond.key, algo) in curves:
+                label = ALGO_LABELS.get(algo, algo) if len(conds) == 1 else (
+                    cond.label if len(algos) == 1 else f"{ALGO_LABELS.get(algo, algo)}, {cond.label}")
+                _draw(ax, curves[(cond.key, algo)], color, textwrap.shorten(label, 60))
+            if not shared and cond.key not in refs_drawn:
+                refs_drawn.add(cond.key)
+                _refs(ax, base, cond.key, color, f" ({cond.key})")
+        if shared:
+            _refs(ax, base, conds[0].key, "black")
+        ax.set_title(textwrap.shorten(panel, 50), fontsize=9)
+    return _finish(fig, axes, out / "learning_curves.png", title)
 
 
 def plot_study(study: Study, out: Path) -> list[Path]:

@@ -1,32 +1,45 @@
-"""One study run in its own process: ``python -m ground.experiments.worker RUN_DIR [--max-updates N]``.
+"""One sweep trial on a Ray worker: train (or resume) a run directory, report every update to Tune.
 
-Reads ``RUN_DIR/job.json`` (written by the scheduler), then
+:func:`train_trial` is the Ray Tune trainable of :mod:`ground.experiments.runner`. Given a
+trial (:class:`ground.experiments.sweepfile.Trial` as JSON) it
 
-1. trains: resumes from ``checkpoints/last.pt`` if there is one, else starts afresh (any
-   partial files of a run that died before its first checkpoint are removed first);
-2. for the coordination study, evaluates the final policy and counts every satellite's
-   actions (``eval_actions.json``, see :func:`action_frequencies`).
+1. takes the run directory's lock (``.lock``, our pid; a lock left by a dead process is
+   taken over, a live one is waited for: a worker of a killed driver is still shutting down);
+2. trains: resumes from ``checkpoints/last.pt`` if there is one, else starts afresh (the
+   partial files of a run that died before its first checkpoint are removed first), and
+   reports each update's metrics to Tune (the early-stopping schedulers rank by them);
+3. for a study that evaluates actions (coordination), plays the final policy and counts
+   every satellite's actions (``eval_actions.json``, see :func:`action_frequencies`).
 
-Exit status 0 on success (also when ``--max-updates`` stopped it early), 3 if another
-process holds the run directory's lock, 1 on an error (traceback in ``worker.log``).
+A finished run (``summary.json``) is not trained again: its final metrics are reported once.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
+import math
 import os
-import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from ground.experiments.scheduler import EVAL_FILE, JOB_FILE, LOCK_FILE
 from ground.io import pid_alive, write_json_atomic
 from ground.rl import checkpoint as ckpt
 
+EVAL_FILE = "eval_actions.json"
+LOCK_FILE = ".lock"
+LOCK_WAIT_S = 60.0
+REPORTED = ("update", "env_steps", "wall_s", "episodes", "ep_return", "ep_return_recent", "ep_failure_rate",
+            "ep_unique_captures", "steps_per_s")
 
-def acquire_lock(run_dir: Path) -> bool:
+
+class RunBusyError(ckpt.CheckpointError):
+    """Another live process trains this run directory."""
+
+
+def _try_lock(run_dir: Path) -> bool:
     """Create ``.lock`` with our pid; take over a lock whose process is gone."""
     path = run_dir / LOCK_FILE
     for _ in range(2):
@@ -47,27 +60,102 @@ def acquire_lock(run_dir: Path) -> bool:
     return False
 
 
-def train_run(run_dir: Path, run_config: dict, max_updates: int | None = None) -> bool:
-    """Train (or resume) the run to its budget; returns True when it is finished."""
+def acquire_lock(run_dir: Path, wait_s: float = LOCK_WAIT_S) -> None:
+    """Hold ``run_dir/.lock``, waiting up to ``wait_s`` for a live holder to exit (RunBusyError after)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    deadline = time.monotonic() + wait_s
+    while not _try_lock(run_dir):
+        if time.monotonic() > deadline:
+            holder = (run_dir / LOCK_FILE).read_text().strip()
+            raise RunBusyError(f"{run_dir} is being trained by another live process (pid {holder})")
+        time.sleep(0.5)
+
+
+def release_lock(run_dir: Path) -> None:
+    path = run_dir / LOCK_FILE
+    try:
+        if int(path.read_text().strip() or 0) == os.getpid():
+            path.unlink()
+    except (OSError, ValueError):
+        pass
+
+
+def run_status(run_dir: Path, needs_eval: bool = False) -> str:
+    """``done`` (summary.json, and eval_actions.json where needed), ``partial`` (a last.pt) or ``new``."""
+    run_dir = Path(run_dir)
+    if (run_dir / ckpt.SUMMARY_FILE).exists() and (not needs_eval or (run_dir / EVAL_FILE).exists()):
+        return "done"
+    if (run_dir / ckpt.CHECKPOINT_DIR / ckpt.LAST).exists():
+        return "partial"
+    return "new"
+
+
+def _metrics(row: dict) -> dict:
+    """The reported subset of a metrics row (NaN where no episode has ended yet)."""
+    return {key: math.nan if row.get(key) is None else row[key] for key in REPORTED}
+
+
+def train_run(run_dir: Path, run_config: dict, report: Callable[[dict], None] | None = None,
+              max_updates: int | None = None) -> bool:
+    """Train (or resume) the run to its budget, calling ``report(metrics)`` every update; True when finished."""
     from ground.rl.train import RunConfig, Trainer, load_trainer, write_run_config
 
     if (run_dir / ckpt.SUMMARY_FILE).exists():
         return True
     if (run_dir / ckpt.CHECKPOINT_DIR / ckpt.LAST).exists():
-        trainer = load_trainer(run_dir, tensorboard=False)
+        trainer = load_trainer(run_dir, tensorboard=True)
         print(f"resuming {run_dir} at update {trainer.update} ({trainer.env_steps} env steps)", flush=True)
     else:
         for name in (ckpt.METRICS_FILE, ckpt.SUMMARY_FILE, ckpt.CONFIG_FILE):
             (run_dir / name).unlink(missing_ok=True)
+        for stale in (run_dir / ckpt.TB_DIR).glob("*") if (run_dir / ckpt.TB_DIR).exists() else []:
+            if stale.is_file():
+                stale.unlink()
         run = RunConfig.model_validate(run_config)
-        trainer = Trainer(run, run_dir, tensorboard=False)
+        trainer = Trainer(run, run_dir, tensorboard=True)
         write_run_config(run_dir, run)  # the config plus provenance (git commit, libraries, machine)
         print(f"starting {run_dir}: {run.algo} on {run.scenario}, seed {run.seed}, "
               f"{run.train.total_env_steps} env steps", flush=True)
-    result = trainer.fit(max_updates)
+    on_update = (lambda row: report(_metrics(row))) if report is not None else None
+    result = trainer.fit(max_updates, on_update=on_update)
     print(f"trained to update {result.updates} ({result.env_steps} env steps, {result.wall_s:.1f} s), "
           f"recent return {result.recent_return:.2f}", flush=True)
     return trainer.done
+
+
+def final_metrics(run_dir: Path) -> dict:
+    """The last metrics row of a finished run (from summary.json), as reported to Tune."""
+    summary = json.loads((run_dir / ckpt.SUMMARY_FILE).read_text())
+    return _metrics({**summary.get("last", {}), "ep_return_recent": summary.get("recent_return")})
+
+
+def run_trial(trial: dict, report: Callable[[dict], None] | None = None) -> str:
+    """Bring one trial to ``done`` (train, then evaluate where asked); returns its status after."""
+    run_dir = Path(trial["run_dir"])
+    acquire_lock(run_dir)
+    try:
+        if not (run_dir / CODE_FILE).exists():
+            write_json_atomic(run_dir / CODE_FILE, code_version())
+        already = (run_dir / ckpt.SUMMARY_FILE).exists()
+        if not train_run(run_dir, trial["run_config"], report):
+            return run_status(run_dir, trial.get("evaluate") is not None)
+        if already and report is not None:
+            report(final_metrics(run_dir))
+        ev = trial.get("evaluate")
+        if ev and not (run_dir / EVAL_FILE).exists():
+            result = action_frequencies(run_dir, int(ev["episodes"]), int(ev["seed"]))
+            write_json_atomic(run_dir / EVAL_FILE, result)
+            print(f"wrote {run_dir / EVAL_FILE}", flush=True)
+        return run_status(run_dir, ev is not None)
+    finally:
+        release_lock(run_dir)
+
+
+def train_trial(config: dict) -> None:
+    """The Ray Tune trainable: ``config["trial"]`` is a Trial as JSON."""
+    from ray import tune
+
+    run_trial(config["trial"], report=tune.report)
 
 
 def action_frequencies(run_dir: Path, episodes: int, seed: int, num_envs: int = 16) -> dict:
@@ -153,9 +241,8 @@ def code_version() -> dict:
         return digest.hexdigest()[:12]
 
     sim = [p for sub in ("sim", "interfaces") for p in (root / sub).rglob("*.py") if "__pycache__" not in p.parts]
-    trainer = [root / "ground" / name for name in ("train.py", "ppo_core.py", "nets.py", "config.py", "checkpoint.py",
-                                                   "logger.py")]
-    trainer += list((root / "ground" / "algos").glob("*.py")) + [root / "ground" / "configs" / "algorithms.toml"]
+    trainer = list((root / "ground" / "rl").rglob("*.py")) + [root / "ground" / "configs" / "algorithms.toml"]
+    trainer = [p for p in trainer if "__pycache__" not in p.parts]
     everything = [p for sub in ("sim", "interfaces", "ground") for p in (root / sub).rglob("*.py")
                   if "experiments" not in p.parts and "__pycache__" not in p.parts]
     try:
@@ -165,32 +252,3 @@ def code_version() -> dict:
         commit = ""
     return {"commit": commit, "source_sha1": tree_hash(everything), "sim_sha1": tree_hash(sim),
             "trainer_sha1": tree_hash([p for p in trainer if p.exists()])}
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run_dir", type=Path)
-    parser.add_argument("--max-updates", type=int, default=None, help="stop after this many updates (tests)")
-    args = parser.parse_args(argv)
-    run_dir: Path = args.run_dir
-    job = json.loads((run_dir / JOB_FILE).read_text())
-    if not acquire_lock(run_dir):
-        print(f"{run_dir} is locked by another live process; not touching it", flush=True)
-        return 3
-    try:
-        if not (run_dir / CODE_FILE).exists():
-            write_json_atomic(run_dir / CODE_FILE, code_version())
-        if not train_run(run_dir, job["run_config"], args.max_updates):
-            return 0
-        ev = job.get("evaluate")
-        if ev and not (run_dir / EVAL_FILE).exists():
-            result = action_frequencies(run_dir, int(ev["episodes"]), int(ev["seed"]))
-            write_json_atomic(run_dir / EVAL_FILE, result)
-            print(f"wrote {run_dir / EVAL_FILE}", flush=True)
-        return 0
-    finally:
-        (run_dir / LOCK_FILE).unlink(missing_ok=True)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

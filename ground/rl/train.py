@@ -16,6 +16,7 @@ import json
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -278,11 +279,16 @@ class Trainer:
     def recent_return(self) -> float:
         return _mean([e.ret for e in self.recent])
 
-    def fit(self, max_updates: int | None = None, time_limit_s: float | None = None) -> TrainResult:
+    def fit(
+        self, max_updates: int | None = None, time_limit_s: float | None = None,
+        on_update: Callable[[dict], None] | None = None,
+    ) -> TrainResult:
         """Train until the step budget is spent, or ``max_updates`` more updates, or ``time_limit_s``.
 
-        Stopping early (either limit) leaves the run resumable from its last checkpoint;
-        call :meth:`save` first to checkpoint the exact stopping point.
+        ``on_update(row)`` is called with every update's metrics row once it is logged and
+        checkpointed (a sweep reports it to Ray Tune). Stopping early (either limit) leaves
+        the run resumable from its last checkpoint; call :meth:`save` first to checkpoint the
+        exact stopping point.
         """
         target = self.num_updates if max_updates is None else min(self.num_updates, self.update + max_updates)
         row: dict = {}
@@ -293,6 +299,8 @@ class Trainer:
                 row = self.train_one()
                 if bar is not None:
                     bar.advance(row)
+                if on_update is not None:
+                    on_update(row)
         finally:
             if bar is not None:
                 bar.stop()

@@ -1,0 +1,9 @@
+"""Errors of sweeps and studies (typed, one line each; the CLI prints them and exits 2)."""
+
+from __future__ import annotations
+
+from interfaces.errors import EomarlError
+
+
+class SweepError(EomarlError, RuntimeError):
+    """A sweep cannot run or be reported: no Ray cluster at the address, no sweep in a folder, ..."""

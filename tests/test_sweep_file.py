@@ -1,0 +1,91 @@
+"""Sweep files: validation, grid and random expansion, readable trial directories (no Ray, no training)."""
+
+from __future__ import annotations
+
+import pytest
+
+from ground.experiments.sweepfile import load_sweep
+from sim.config import ConfigError
+
+BASE = 'algo = ["ppo"]\nscenario = "single"\nseeds = [1, 2]\n'
+TRAIN = '[train]\ntotal_env_steps = 128\nnum_envs = 2\n'
+
+
+def _sweep(tmp_path, text: str, name: str = "s.toml"):
+    """A sweep of ``text`` (top-level keys first, then tables) and a tiny [train] table."""
+    path = tmp_path / name
+    path.write_text(text + ("" if "[train]" in text else TRAIN))
+    return load_sweep(path)
+
+
+def test_grid_random_and_seed_axes(tmp_path):
+    text = (BASE.replace("seeds = [1, 2]", "seeds = 3") + 'num_samples = 2\nsample_seed = 7\n'
+            '[grid]\n"train.hidden" = [[16], [32, 32]]\n'
+            '[random]\n"train.ent_coef" = { loguniform = [1e-4, 1e-1] }\n'
+            '"scenario.num_targets" = { randint = [50, 60] }\n')
+    sweep = _sweep(tmp_path, text)
+    trials = sweep.trials(tmp_path / "out")
+    assert len(trials) == 2 * 2 * 3  # grid x samples x seeds
+    assert sorted({t.seed for t in trials}) == [1, 2, 3]
+    assert len({t.condition.key for t in trials}) == 4 and len({t.name for t in trials}) == 12
+    for t in trials:
+        assert 1e-4 <= t.run_config["train"]["ent_coef"] <= 1e-1
+        assert 50 <= t.run_config["scenario_config"]["num_targets"] <= 60
+        assert list(t.run_config["train"]["hidden"]) == t.params["train.hidden"]
+        assert t.run_dir == tmp_path / "out" / t.name and t.name.startswith("single/ppo-")
+    # the seeds of one condition share its hyperparameters; the draws are reproducible
+    again = _sweep(tmp_path, text, "t.toml").trials(tmp_path / "out")
+    assert [t.name for t in again] == [t.name for t in trials]
+    one = [t for t in trials if t.condition.key == trials[0].condition.key]
+    assert len({t.run_config["train"]["ent_coef"] for t in one}) == 1 and len(one) == 3
+
+
+def test_profiles_labels_and_readable_names(tmp_path):
+    text = ('algo = ["ppo", "mappo"]\nseeds = [1]\n'
+            'scenario = [{ key = "a", scenario = "single", label = "A" }, "cluster"]\n'
+            '[grid]\n"train.actor_lr" = [1e-4]\n[train]\ntotal_env_steps = 100_000\n'
+            '[profile.quick]\ntrain = { total_env_steps = 64, num_envs = 2 }\n')
+    (tmp_path / "s.toml").write_text(text)
+    sweep = load_sweep(tmp_path / "s.toml", profile="quick")
+    assert sweep.name == "s" and sweep.total_env_steps == 64 and sweep.train["num_envs"] == 2
+    names = [t.name for t in sweep.trials(tmp_path)]
+    assert names[0].startswith("single/ppo-actor_lr=0.0001-s1-") and names[-1].startswith("cluster/mappo-")
+    assert sweep.trials(tmp_path)[0].condition.label == "A (actor_lr=0.0001)"
+    with pytest.raises(ConfigError, match="no \\[profile.full\\]"):
+        load_sweep(tmp_path / "s.toml", profile="full")
+
+
+@pytest.mark.parametrize("extra, match", [
+    ("bogus = 1\n", "unknown keys \\['bogus'\\]"),
+    ('[grid]\n"train.nope" = [1]\n', "train.nope"),
+    ('[grid]\n"train.num_envs" = []\n', "non-empty list"),
+    ('[random]\n"train.ent_coef" = { normal = [0, 1] }\n', "uniform \\| loguniform"),
+    ('[random]\n"train.ent_coef" = { loguniform = [0, 1] }\n', "positive low bound"),
+    ('[early_stop]\nscheduler = "hyperband"\n', "asha, median"),
+    ('[resources]\nretries = -1\n', "resources.retries"),
+    ('[resources]\ncpu = 1\n', "unknown keys \\['cpu'\\] in \\[resources\\]"),
+    ('[grid]\n"train.num_envs" = [0]\n', "num_envs"),
+])
+def test_bad_sweep_files_name_the_problem(tmp_path, extra, match):
+    with pytest.raises(ConfigError, match=match):
+        _sweep(tmp_path, BASE + extra)
+
+
+def test_bad_axes_and_missing_keys(tmp_path):
+    with pytest.raises(ConfigError, match="missing \\['seeds'\\]"):
+        _sweep(tmp_path, 'algo = "ppo"\nscenario = "single"\n')
+    with pytest.raises(ConfigError, match="unknown algorithm"):
+        _sweep(tmp_path, BASE.replace('["ppo"]', '["dqn"]'))
+    with pytest.raises(ConfigError, match="seeds must be distinct"):
+        _sweep(tmp_path, BASE.replace("[1, 2]", "[1, 1]"))
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        _sweep(tmp_path, "algo = [")
+    with pytest.raises(ConfigError, match="no sweep file 'nope'"):
+        load_sweep("nope")
+    with pytest.raises(ConfigError, match="scenario"):
+        _sweep(tmp_path, BASE.replace('"single"', '"no-such-scenario"'))
+
+
+def test_builtin_sweeps_load():
+    smoke = load_sweep("smoke")
+    assert len(smoke.trials("/tmp/x")) == 4 and smoke.retries >= 1
