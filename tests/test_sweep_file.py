@@ -89,3 +89,40 @@ def test_bad_axes_and_missing_keys(tmp_path):
 def test_builtin_sweeps_load():
     smoke = load_sweep("smoke")
     assert len(smoke.trials("/tmp/x")) == 4 and smoke.retries >= 1
+
+
+def test_early_stopping_schedulers_rank_by_env_steps(tmp_path):
+    from ray.tune.schedulers import AsyncHyperBandScheduler, MedianStoppingRule
+
+    from ground.experiments.runner import _scheduler
+
+    asha = _sweep(tmp_path, BASE + '[early_stop]\nscheduler = "asha"\ngrace_env_steps = 32\nreduction_factor = 2\n')
+    s = _scheduler(asha, asha.trials(tmp_path))
+    assert isinstance(s, AsyncHyperBandScheduler) and s._time_attr == "env_steps"
+    assert [m for m, _ in s._brackets[0]._rungs] == [128, 64, 32] and s._max_t == 128  # rungs at 32, 64, 128 env steps
+    median = _sweep(tmp_path, BASE + '[early_stop]\nscheduler = "median"\n')
+    assert isinstance(_scheduler(median, median.trials(tmp_path)), MedianStoppingRule)
+    assert _scheduler(load_sweep("smoke"), load_sweep("smoke").trials(tmp_path)) is None
+
+
+def test_plan_keeps_finished_and_early_stopped_trials(tmp_path):
+    """What a rerun does with each trial: done and stopped are kept, the others (re)start."""
+    import json
+
+    from ground.experiments.runner import plan
+
+    sweep = load_sweep("smoke")
+    out = tmp_path / "sweep"
+    trials, outcomes, ledger = plan(sweep, out)
+    assert [o.before for o in outcomes] == ["new"] * 4
+    (trials[0].run_dir).mkdir(parents=True)
+    (trials[0].run_dir / "summary.json").write_text("{}")
+    (trials[1].run_dir / "checkpoints").mkdir(parents=True)
+    (trials[1].run_dir / "checkpoints" / "last.pt").write_bytes(b"")
+    ledger.update(trials[2].name, state="stopped")
+    ledger.update(trials[3].name, state="failed", attempts=3, error="RuntimeError: x")
+    _, outcomes, _ = plan(sweep, out)
+    assert [o.before for o in outcomes] == ["done", "partial", "stopped", "new"]
+    assert outcomes[3].attempts == 3
+    doc = json.loads((out / "sweep.json").read_text())
+    assert doc["states"][trials[0].name]["state"] == "done" and len(doc["trials"]) == 4
