@@ -178,3 +178,25 @@ def test_sigkilled_driver_resumes_without_rerunning_finished_trials(tmp_path):
     assert rows == [(u, 128 * u) for u in range(1, 25)] and before >= 2
     assert {s["state"] for s in read_ledger(out)["states"].values()} == {"done"}
     assert not list(Path(tempfile.gettempdir()).glob(marker + "*"))  # the dead driver's Ray folder is removed
+
+
+def test_evaluation_fans_out_on_ray(local_ray, tmp_path):
+    """`eomarl eval --ray`: chunks of episodes as Ray tasks, the same numbers on every run, a 95 % CI."""
+    from ground.experiments.ray_eval import chunk_sizes, evaluate_on_ray
+
+    assert chunk_sizes(10, 4) == [4, 3, 3] and chunk_sizes(3, 50) == [3]
+    kwargs = dict(scenario=tmp_path / "short.toml", episodes=6, seed=5, num_envs=2, chunk_episodes=2)
+    (tmp_path / "short.toml").write_text('num_targets = 300\nepisode_duration_s = 600.0\n')
+    a = evaluate_on_ray("greedy", **kwargs)
+    b = evaluate_on_ray("greedy", **kwargs)
+    assert a["per_episode"] == b["per_episode"] and len(a["per_episode"]["return"]) == 6
+    assert [c["seed"] for c in a["chunks"]] == [5, 6, 7] and a["ci95"]["return"] >= 0
+    from ground.rl.evaluate import evaluate
+
+    first = evaluate("greedy", tmp_path / "short.toml", episodes=2, seed=5, num_envs=2)
+    assert a["per_episode"]["return"][:2] == first["per_episode"]["return"]  # chunk 0 is a plain evaluation
+    res = CliRunner().invoke(app, ["eval", "--policy", "random", "--scenario", str(tmp_path / "short.toml"),
+                                   "--episodes", "4", "--num-envs", "2", "--ray", "--chunk-episodes", "2",
+                                   "--json", str(tmp_path / "e.json")])
+    assert res.exit_code == 0, res.output
+    assert "95 % CI over 4 episodes, 2 Ray tasks" in res.output and (tmp_path / "e.json").exists()

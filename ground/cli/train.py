@@ -138,6 +138,9 @@ def eval_command(
     stochastic: bool = typer.Option(False, "--stochastic", help="sample actions instead of the argmax"),
     json_out: Path = typer.Option(None, "--json", help="where to write the JSON results"),
     bound: Path = typer.Option(None, "--bound", help="eomarl bound --json file of the same episodes: adds % of bound"),
+    on_ray: bool = typer.Option(False, "--ray", help="fan the episodes out on Ray (a local Ray, or --address)"),
+    address: str = typer.Option(None, "--address", help="with --ray: join this Ray cluster (auto | HOST:PORT)"),
+    chunk_episodes: int = typer.Option(50, "--chunk-episodes", min=1, help="with --ray: episodes per Ray task"),
 ) -> None:
     """Evaluate a run or a baseline: table of mean ± std per episode, and a JSON file."""
     from ground.rl.evaluate import BASELINES, evaluate, results_table, write_json
@@ -154,17 +157,28 @@ def eval_command(
         raise ConfigError(f"--policy must be one of {', '.join(BASELINES)}, got {policy!r}")
     if policy is not None and scenario is None:
         raise ConfigError("--policy needs --scenario")
-    result = evaluate(
-        policy or run,
-        scenario,
-        episodes=episodes,
-        seed=seed,
-        num_envs=num_envs,
-        deterministic=not stochastic,
-        which=checkpoint,
-    )
+    if address is not None and not on_ray:
+        raise ConfigError("--address needs --ray")
+    if on_ray and bound is not None:
+        raise ConfigError("--bound needs the single-process evaluation (its episodes come from one seed); drop --ray")
+    if on_ray:
+        from ground.experiments.ray_eval import evaluate_on_ray
+
+        result = evaluate_on_ray(policy or run, scenario, episodes=episodes, seed=seed, num_envs=num_envs,
+                                 deterministic=not stochastic, which=checkpoint, chunk_episodes=chunk_episodes,
+                                 address=address, progress=_chunk_progress)
+    else:
+        result = evaluate(
+            policy or run,
+            scenario,
+            episodes=episodes,
+            seed=seed,
+            num_envs=num_envs,
+            deterministic=not stochastic,
+            which=checkpoint,
+        )
     if json_out is None:
-        tag = f"{result['scenario']}-seed{seed}-e{episodes}"
+        tag = f"{result['scenario']}-seed{seed}-e{episodes}" + (f"-ray{chunk_episodes}" if on_ray else "")
         json_out = (
             (Path(run) / f"eval-{checkpoint}-{tag}.json")
             if run is not None and Path(run).is_dir()
@@ -182,7 +196,16 @@ def eval_command(
     if bound is not None:
         console.print(f"{result['policy']}: {result['percent_of_bound']:.1f} % of the bound "
                       f"(mean bound {sum(result['bound']) / episodes:.2f})")
+    if "ci95" in result:
+        console.print(f"mean return {result['mean']['return']:.2f} ± {result['ci95']['return']:.2f} "
+                      f"(95 % CI over {episodes} episodes, {len(result['chunks'])} Ray tasks)")
     console.print(f"wrote {write_json(result, json_out)}")
+
+
+def _chunk_progress(done: int, total: int) -> None:
+    """One line per tenth of the evaluation chunks (readable when piped)."""
+    if done == total or done % max(1, total // 10) == 0:
+        console.print(f"  {done}/{total} evaluation chunks done")
 
 
 def register(app: typer.Typer) -> None:
