@@ -126,3 +126,22 @@ def test_plan_keeps_finished_and_early_stopped_trials(tmp_path):
     assert outcomes[3].attempts == 3
     doc = json.loads((out / "sweep.json").read_text())
     assert doc["states"][trials[0].name]["state"] == "done" and len(doc["trials"]) == 4
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    from typer.testing import CliRunner
+
+    from ground.cli import app
+
+    cases = [
+        (["sweep", str(tmp_path / "missing.toml")], "sweep file not found"),
+        (["sweep", "smoke", "--max-concurrent", "-1"], "--max-concurrent must be >= 0"),
+        (["sweep", "smoke", "--address", "auto", "--num-cpus", "2"], "--num-cpus sizes a local Ray"),
+        (["sweep", "report", str(tmp_path)], "holds no sweep"),
+        (["sweep", "report", str(tmp_path / "nope")], "no such directory"),
+        (["eval", "--policy", "random", "--scenario", "single", "--address", "auto"], "--address needs --ray"),
+    ]
+    for args, message in cases:
+        res = CliRunner().invoke(app, args)
+        assert res.exit_code == 2, (args, res.output)
+        assert message in res.output and "Traceback" not in res.output, (args, res.output)

@@ -140,7 +140,7 @@ def eval_command(
     bound: Path = typer.Option(None, "--bound", help="eomarl bound --json file of the same episodes: adds % of bound"),
     on_ray: bool = typer.Option(False, "--ray", help="fan the episodes out on Ray (a local Ray, or --address)"),
     address: str = typer.Option(None, "--address", help="with --ray: join this Ray cluster (auto | HOST:PORT)"),
-    chunk_episodes: int = typer.Option(50, "--chunk-episodes", min=1, help="with --ray: episodes per Ray task"),
+    chunk_episodes: int = typer.Option(50, "--chunk-episodes", help="with --ray: episodes per Ray task (>= 1)"),
 ) -> None:
     """Evaluate a run or a baseline: table of mean ± std per episode, and a JSON file."""
     from ground.rl.evaluate import BASELINES, evaluate, results_table, write_json
@@ -150,6 +150,7 @@ def eval_command(
     number(episodes, "--episodes", ge=1, integer=True)
     number(seed, "--seed", ge=0, integer=True)
     number(num_envs, "--num-envs", ge=1, integer=True)
+    number(chunk_episodes, "--chunk-episodes", ge=1, integer=True)
     output_file(json_out, "--json")
     if (run is None) == (policy is None):
         raise ConfigError("eval needs exactly one of RUN or --policy random|greedy")
