@@ -182,3 +182,41 @@ def test_process_group_sweep(tmp_path):
     group.kill()
     for p in procs:
         assert p.wait(timeout=5) == -signal.SIGKILL
+
+
+def test_cli_realtime_mission_writes_the_cost_report(tmp_path):
+    from typer.testing import CliRunner
+
+    from ground.cli import app
+    from sim.scenario_files import scenario_to_toml
+
+    scenario = tmp_path / "tiny.toml"
+    scenario.write_text(scenario_to_toml(CFG.model_copy(update={"episode_duration_s": 600.0})))
+    out = tmp_path / "r"
+    res = CliRunner().invoke(app, ["sitl", "--scenario", str(scenario), "--rule-policy", "greedy", "--realtime",
+                                   "300", "--deadline", "1000", "--faults", "kill=sat-2@100s", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "lockstep reference" in res.output
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["clock"] == "realtime" and rep["realtime"]["speed"] == 300
+    assert rep["realtime"]["kills"][0]["sat_id"] == 2
+    assert "return_delta_vs_reference" in rep["total"] and "late_decisions" in rep["satellites"][0]
+    assert "Real time x300" in (out / "report.md").read_text()
+
+
+def test_bench_table_goes_into_its_own_section(tmp_path):
+    from bench.sitl_realtime_bench import END, START, write_doc
+
+    row = {"faults": "loss 10 %", "clock": "realtime", "return": 30.0, "return_delta": -1.5, "missed": 5,
+           "agent_decisions": 200, "missed_fraction": 0.025, "late": 3, "held": 2, "safe": 3,
+           "kills": [{"sat_id": 1, "missed_until_back": 4}], "harness_lag_p99_ms": 12.0}
+    result = {"episode_s": 3600.0, "seed": 0, "speed": 50.0, "deadline_s": 5.0, "window_ms": 100.0,
+              "reference": {"return": 31.5, "decision_steps": 49, "agent_decisions": 196},
+              "realtime": [row], "lockstep_with_faults": {**row, "clock": "lockstep", "kills": []}}
+    doc = tmp_path / "reliability.md"
+    doc.write_text("# Reliability\n\n## Signed bundles\n\ntext of another section\n")
+    write_doc(result, doc)
+    write_doc({**result, "speed": 25.0}, doc)
+    text = doc.read_text()
+    assert text.count("## Real-time SITL") == 1 and text.count(START) == 1 and text.count(END) == 1
+    assert "text of another section" in text and "x25" in text and "| loss 10 % | realtime | 30.00 | -1.50 |" in text

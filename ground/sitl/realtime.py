@@ -155,11 +155,16 @@ class RealtimeDecider:
         self._row_of_seq[seq] = len(self.log.seq)
         self.log.seq.append(seq)
         self.log.late.append(np.zeros(self.n, dtype=bool))
+        killed = []
         for i, tel in enumerate(tels):
             self.peers[i].send_snapshot(tel, seq)
             for kill in [kl for kl in self.kills_pending if kl.sat_id == i and now_s >= kl.mission_time_s]:
                 self.kills_pending.remove(kill)
                 self._kill(kill, seq)
+                killed.append(kill.sat_id)
+        for i in killed:  # restarted once every snapshot is out (starting a process takes a while)
+            self.procs[i].restarts += 1
+            self.procs[i].start()
         resend = min(self.s.resend_s, window / 4)
         next_resend = start + resend
         while any(a is None for a in self._accepted):
@@ -239,8 +244,9 @@ class RealtimeDecider:
 
     # -- kills
     def _kill(self, kill: Kill, seq: int) -> None:
+        """SIGKILL now (the snapshot of decision ``seq`` just went out); the caller restarts it."""
         self.kills.append(KillRecord(kill.sat_id, kill.mission_time_s, seq, _t_kill=self._clock()))
-        self.procs[kill.sat_id].restart()
+        self.procs[kill.sat_id].kill()
 
     def _account_kills(self, seq: int, missed: np.ndarray, closed: float) -> None:
         for rec in self.kills:
