@@ -36,10 +36,10 @@ SETTINGS = [
     ("loss 10 %", "loss=0.1"),
     ("loss 30 %", "loss=0.3"),
     ("loss 50 %", "loss=0.5"),
-    (f"{DELAY.split('=')[1]} delay, 2 kills", f"{DELAY},{KILLS}"),
-    (f"loss 10 %, {DELAY.split('=')[1]} delay, 2 kills", f"loss=0.1,{DELAY},{KILLS}"),
-    (f"loss 30 %, {DELAY.split('=')[1]} delay, 2 kills", f"loss=0.3,{DELAY},{KILLS}"),
-    (f"loss 50 %, {DELAY.split('=')[1]} delay, 2 kills", f"loss=0.5,{DELAY},{KILLS}"),
+    ("10 ms delay, 2 kills", f"{DELAY},{KILLS}"),
+    ("loss 10 %, 10 ms delay, 2 kills", f"loss=0.1,{DELAY},{KILLS}"),
+    ("loss 30 %, 10 ms delay, 2 kills", f"loss=0.3,{DELAY},{KILLS}"),
+    ("loss 50 %, 10 ms delay, 2 kills", f"loss=0.5,{DELAY},{KILLS}"),
 ]
 LOCKSTEP_FAULTS = f"loss=0.5,{DELAY},{KILLS}"
 
