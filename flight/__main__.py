@@ -15,8 +15,12 @@ was 0). The protocol is documented in ``interfaces/mavlink/PROTOCOL.md``.
 Signals: SIGTERM / SIGINT shut down cleanly (final HEARTBEAT with MAV_STATE_POWEROFF, state
 file, STOPPED event, exit 0); SIGUSR1 enters safe mode by ground command, SIGUSR2 leaves it.
 
+A bundle must be signed by a key listed in the config's ``[bundle] trusted_keys``
+(:mod:`flight.bundle_trust`); with none listed, every bundle is refused.
+
 Exit status: 0 clean shutdown (or ``--check`` passed), 2 bad usage or config, 3 policy bundle
-refused, 4 signing key refused, 5 state file refused, 6 socket cannot be bound, 1 anything else.
+refused (also: unsigned, or signed by an untrusted or revoked key), 4 signing key refused, 5 state
+file refused, 6 socket cannot be bound, 1 anything else.
 """
 
 from __future__ import annotations
@@ -67,12 +71,12 @@ def _fail(code: int, message: str) -> int:
     return code
 
 
-def _load_policy(args: argparse.Namespace):
+def _load_policy(args: argparse.Namespace, config: FlightConfig):
     if args.rule_policy is not None:
         return rule_policy(args.rule_policy, sat_id=args.sat_id, spec_name=args.spec)
     from flight.policy import load_bundle  # onnxruntime is imported only when a bundle is used
 
-    return load_bundle(args.bundle, args.sat_id)
+    return load_bundle(args.bundle, args.sat_id, trust=config.bundle.trust_store())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -90,7 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SigningError as exc:
         return _fail(EXIT_KEY, str(exc))
     try:
-        policy = _load_policy(args)
+        policy = _load_policy(args, config)
     except SpecError as exc:
         return _fail(EXIT_BUNDLE if args.bundle is not None else EXIT_USAGE, str(exc))
     except (EomarlError, OSError) as exc:

@@ -53,6 +53,12 @@ capacity / limit. Example with every default::
     per_id_rate_hz = 1.0          # then at most this many per second per id (the rest counted)
     bus_min_severity = "INFO"     # less severe events go to the log only, not on the bus
 
+    [bundle]
+    trusted_keys = []             # Ed25519 public keys "ed25519:<64 hex>" a policy bundle may be
+                                  # signed with (several at once for rotation); none: every bundle
+                                  # is refused (see flight.bundle_trust, docs/deploy.md)
+    revoked_keys = []             # key ids (16 hex) or full keys refused even if listed above
+
     [files]
     state_file = ""               # "" : no state file (overridden by --state-file)
     event_log = ""                # "" : no JSON-lines log (overridden by --event-log)
@@ -164,6 +170,22 @@ class FilesConfig:
 
 
 @dataclass(frozen=True)
+class BundleConfig:
+    """Which keys a policy bundle may be signed with (see :mod:`flight.bundle_trust`)."""
+
+    trusted_keys: tuple[str, ...] = ()
+    """Public keys ``ed25519:<64 hex>``; empty: every bundle is refused."""
+    revoked_keys: tuple[str, ...] = ()
+    """Key ids (16 hex digits) or full public keys refused even if trusted."""
+
+    def trust_store(self):
+        """The :class:`flight.bundle_trust.TrustStore` of these keys."""
+        from flight.bundle_trust import TrustStore
+
+        return TrustStore.from_strings(self.trusted_keys, self.revoked_keys, where="bundle.trusted_keys")
+
+
+@dataclass(frozen=True)
 class FlightConfig:
     """The whole parameter table; ``FlightConfig()`` is the default."""
 
@@ -174,6 +196,7 @@ class FlightConfig:
     housekeeping: HousekeepingConfig = field(default_factory=HousekeepingConfig)
     events: EventsConfig = field(default_factory=EventsConfig)
     files: FilesConfig = field(default_factory=FilesConfig)
+    bundle: BundleConfig = field(default_factory=BundleConfig)
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """The table as plain data (what the STARTED event records)."""
@@ -183,7 +206,7 @@ class FlightConfig:
 _SECTION_TYPES = {
     "link": LinkConfig, "decision": DecisionConfig, "supervisor": SupervisorConfig,
     "safe_mode": SafeModeConfig, "housekeeping": HousekeepingConfig, "events": EventsConfig,
-    "files": FilesConfig,
+    "files": FilesConfig, "bundle": BundleConfig,
 }  # fmt: skip
 
 
@@ -204,6 +227,10 @@ def _check_value(where: str, f: dataclasses.Field, value: Any) -> Any:
     elif kind is str:
         if not isinstance(value, str):
             raise ConfigError(f"{where} must be a string, got {value!r}")
+    elif kind is tuple:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{where} must be a list of strings, got {value!r}")
+        value = tuple(value)
     meta = f.metadata
     if "choices" in meta and value not in meta["choices"]:
         raise ConfigError(f"{where} must be one of {list(meta['choices'])}, got {value!r}")
@@ -225,7 +252,13 @@ def _section(name: str, data: Any, source: str) -> Any:
     if unknown:
         raise ConfigError(f"{source}: unknown key(s) {unknown} in [{name}]; known: {sorted(known)}")
     values = {k: _check_value(f"{source}: {name}.{k}", known[k], v) for k, v in data.items()}
-    return cls(**values)
+    section = cls(**values)
+    if isinstance(section, BundleConfig):
+        try:
+            section.trust_store()  # every key parses
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
+    return section
 
 
 def config_from_dict(data: dict[str, Any], *, source: str = "flight config") -> FlightConfig:

@@ -5,6 +5,7 @@ A **policy bundle** is a directory written on the ground by ``eomarl export`` (s
 
     bundles/NAME/
       manifest.json   what the bundle is, and the sha256 and size of every other file
+      manifest.sig    Ed25519 signature of manifest.json (flight.bundle_trust)
       sat-0.onnx      one actor per satellite (ppo, ippo, mappo, happo); a satellite may
       sat-1.onnx ...  carry only its own file beside the manifest
       joint.onnx      instead, for centralised PPO: one joint policy of all satellites
@@ -17,42 +18,54 @@ and returns ``logits`` [batch, N, n_actions] and ``action`` [batch, N].
 
 ``manifest.json`` (format ``eomarl-policy-bundle``, ``format_version`` 1)::
 
-    format, format_version      "eomarl-policy-bundle", 1
+    format, format_version      "eomarl-policy-bundle", 1   (no other keys are accepted, at any level)
     created_at                  ISO-8601 UTC time of the export
     source_run, source_checkpoint   where the weights came from
     algorithm, scenario, training_env_steps, centralised
     observation_spec            name, version, k, time_scale_s, fields, hash, obs_dim
     actions                     action names in id order (interfaces.actions.action_names)
     satellites                  satellite ids (0 .. N-1) the bundle controls
-    onnx                        opset, producer versions
+    onnx                        opset, ir_version, producer, inputs, outputs
     policies                    [{file, satellites, selftest: {obs, action_mask, logits, action}}]
     files                       {file name: {sha256, bytes}} for every file but the manifest
     parity                      (informative) the export's torch-vs-onnxruntime check
 
 API for the flight runtime::
 
-    policy = load_bundle("bundles/NAME", sat_id=2)   # a BundleError subclass, or fully verified
+    trust = TrustStore.from_strings(["ed25519:..."])  # flight.toml [bundle] trusted_keys
+    policy = load_bundle("bundles/NAME", sat_id=2, trust=trust)  # a BundleError, or fully verified
     action, logits = policy.decide(obs, mask)        # obs (obs_dim,) float32, mask (n_actions,) bool
     policy.spec, policy.manifest, policy.sat_id, policy.model_sha256, policy.bundle_id
 
 :func:`load_bundle` checks, in this order, and stops at the first failure:
 
-1. the bundle directory and ``manifest.json`` exist, the manifest is a JSON object of sane size;
-2. its ``format`` and ``format_version`` are ones this build reads (:class:`BundleVersionError`);
-3. the schema: every key present with the right type, file names plain (:class:`ManifestError`);
-4. the ObservationSpec: the flight build's ``interfaces.get_spec(name, k)`` has the same hash,
+1. the bundle directory and ``manifest.json`` exist; every file is opened as described in
+   :mod:`flight.bundle_files` (regular files only, no symlinks, FIFOs or devices:
+   :class:`BundleFileTypeError`; size checked before reading, manifest at most
+   :data:`MAX_MANIFEST_BYTES`);
+2. the signature: ``manifest.sig`` exists (:class:`UnsignedBundleError`), names a key the
+   trust store holds (:class:`UntrustedKeyError`) and has not revoked (:class:`RevokedKeyError`),
+   and verifies over the manifest's bytes (:class:`BundleSignatureError`): before they are parsed;
+3. the manifest is a JSON object; its ``format`` and ``format_version`` are ones this build
+   reads (:class:`BundleVersionError`);
+4. the schema: every key present with the right type, no unknown key, file names plain
+   (:class:`ManifestError`);
+5. the ObservationSpec: the flight build's ``interfaces.get_spec(name, k)`` has the same hash,
    and the action list is the same (:class:`SpecMismatchError`, saying which fields differ);
-5. ``sat_id`` is one of the bundle's satellites (:class:`SatelliteNotInBundleError`) and the
+6. ``sat_id`` is one of the bundle's satellites (:class:`SatelliteNotInBundleError`) and the
    bundle is not centralised (:class:`CentralisedBundleError`);
-6. the satellite's ONNX file exists (:class:`BundleFileMissingError`), its size is within
+7. the satellite's ONNX file exists (:class:`BundleFileMissingError`), its size is within
    [:data:`MIN_MODEL_BYTES`, ``max_model_bytes``] (:class:`ModelFileError`); it and every other
-   listed file that is present has the size and sha256 of the manifest (:class:`BundleHashError`);
-7. onnxruntime parses it (:class:`CorruptModelError`), from the very bytes that were hashed;
-8. its input/output names, dtypes and shapes match the spec (:class:`ModelSignatureError`) and
+   listed file that is present has the size and sha256 of the manifest (:class:`BundleHashError`;
+   sizes compared before reading, other satellites' files hashed in blocks, never held whole);
+8. onnxruntime parses it (:class:`CorruptModelError`), from the very bytes that were hashed;
+9. its input/output names, dtypes and shapes match the spec (:class:`ModelSignatureError`) and
    the spec hash and satellite ids baked into its metadata match (:class:`SpecMismatchError`,
    :class:`SatelliteNotInBundleError`);
-9. warm-up: the manifest's self-test vectors (recorded from torch at export) reproduce, to
-   :data:`SELFTEST_TOLERANCE`, and single-observation calls run (:class:`PolicySelfTestError`).
+10. warm-up: the manifest's self-test vectors (recorded from torch at export) reproduce, to
+    :data:`SELFTEST_TOLERANCE`, and single-observation calls run (:class:`PolicySelfTestError`).
+
+The error classes live in :mod:`flight.errors` and are re-exported here.
 
 The session uses 1 intra-op and 1 inter-op thread, sequential execution, every graph
 optimisation, and no spin-waiting.
@@ -64,8 +77,6 @@ Every error carries a stable ``code`` (e.g. ``"hash_mismatch"``) for event logs.
 from __future__ import annotations
 
 import hashlib
-import json
-import os
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -75,15 +86,42 @@ from typing import Any
 import numpy as np
 import onnxruntime as ort
 
-from interfaces.actions import action_names
-from interfaces.errors import EomarlError, SpecError
-from interfaces.observation import ObservationSpec, get_spec, global_state
+from flight.bundle_files import read_verified_file, verify_listed_files
+from flight.bundle_manifest import (
+    BUNDLE_FORMAT,
+    FORMAT_VERSION,
+    MANIFEST,
+    MAX_MANIFEST_BYTES,
+    SUPPORTED_FORMAT_VERSIONS,
+    _read_manifest,
+    _short,
+    check_spec,
+    read_manifest,
+)
+from flight.bundle_trust import SIGNATURE_FILE, TrustStore
+from flight.errors import (
+    BundleError,
+    BundleFileMissingError,
+    BundleFileTypeError,
+    BundleHashError,
+    BundleSignatureError,
+    BundleVersionError,
+    CentralisedBundleError,
+    CorruptModelError,
+    ManifestError,
+    ModelFileError,
+    ModelSignatureError,
+    PolicyInputError,
+    PolicyOutputError,
+    PolicySelfTestError,
+    RevokedKeyError,
+    SatelliteNotInBundleError,
+    SpecMismatchError,
+    UnsignedBundleError,
+    UntrustedKeyError,
+)
+from interfaces.observation import ObservationSpec, global_state
 
-BUNDLE_FORMAT = "eomarl-policy-bundle"
-FORMAT_VERSION = 1
-SUPPORTED_FORMAT_VERSIONS = frozenset({1})
-MANIFEST = "manifest.json"
-MAX_MANIFEST_BYTES = 4 << 20
 MIN_MODEL_BYTES = 256
 """No valid actor is smaller: a 1-layer, 1-feature graph with its metadata is already larger."""
 MAX_MODEL_BYTES = 64 << 20
@@ -97,266 +135,6 @@ META_PREFIX = "eomarl."
 """Prefix of the ONNX metadata_props the exporter bakes in (covered by the file's sha256)."""
 
 
-# ------------------------------------------------------------------------ errors
-class BundleError(EomarlError, ValueError):
-    """A policy bundle cannot be used; the message says what was expected and what was found."""
-
-    code = "bundle_error"
-
-
-class BundleFileMissingError(BundleError):
-    """The bundle directory, its manifest, or the ONNX file this satellite needs is absent."""
-
-    code = "file_missing"
-
-
-class ManifestError(BundleError):
-    """manifest.json is not JSON, lacks a key, has a wrongly typed value, or contradicts itself."""
-
-    code = "manifest_invalid"
-
-
-class BundleVersionError(ManifestError):
-    """The manifest's format name or format_version is not one this flight build reads."""
-
-    code = "unsupported_format"
-
-
-class BundleHashError(BundleError):
-    """A file's sha256 or size differs from the manifest (tampered, truncated, or swapped)."""
-
-    code = "hash_mismatch"
-
-
-class SpecMismatchError(BundleError, SpecError):
-    """The bundle was trained on an observation spec or action list the flight build does not use."""
-
-    code = "spec_mismatch"
-
-
-class ModelFileError(BundleError):
-    """The ONNX file is implausibly small or large."""
-
-    code = "model_size"
-
-
-class CorruptModelError(ModelFileError):
-    """onnxruntime cannot parse or initialise the ONNX model."""
-
-    code = "model_corrupt"
-
-
-class ModelSignatureError(BundleError):
-    """The ONNX model's input/output names, dtypes or shapes differ from what the spec implies."""
-
-    code = "model_signature"
-
-
-class SatelliteNotInBundleError(BundleError):
-    """The bundle holds no policy for the requested satellite id."""
-
-    code = "satellite_not_in_bundle"
-
-
-class CentralisedBundleError(SatelliteNotInBundleError):
-    """A centralised (joint) policy cannot run on one satellite: it needs every satellite's observation."""
-
-    code = "centralised_bundle"
-
-
-class PolicySelfTestError(BundleError):
-    """Warm-up failed: the recorded self-test vectors do not reproduce, or outputs are not finite."""
-
-    code = "selftest_failed"
-
-
-class PolicyInputError(EomarlError, ValueError):
-    """decide() was given an observation or mask of the wrong shape/dtype, NaN, or no valid action."""
-
-    code = "policy_input"
-
-
-class PolicyOutputError(EomarlError, RuntimeError):
-    """The model returned non-finite logits or chose a masked action (never for a verified bundle)."""
-
-    code = "policy_output"
-
-
-# ------------------------------------------------------------------------ manifest
-_TOP_LEVEL: dict[str, type | tuple[type, ...]] = {
-    "format": str, "format_version": int, "created_at": str, "source_run": str, "algorithm": str,
-    "scenario": str, "training_env_steps": int, "centralised": bool, "observation_spec": dict,
-    "actions": list, "satellites": list, "onnx": dict, "policies": list, "files": dict,
-}
-_SPEC_KEYS: dict[str, type | tuple[type, ...]] = {
-    "name": str, "version": int, "k": int, "time_scale_s": (int, float), "fields": list, "hash": str,
-    "obs_dim": int,
-}
-_POLICY_KEYS: dict[str, type | tuple[type, ...]] = {"file": str, "satellites": list, "selftest": dict}
-_SELFTEST_KEYS: dict[str, type | tuple[type, ...]] = {
-    "obs": list, "action_mask": list, "logits": list, "action": list,
-}
-_FILE_KEYS: dict[str, type | tuple[type, ...]] = {"sha256": str, "bytes": int}
-
-
-def _is(value: Any, types: type | tuple[type, ...]) -> bool:
-    """isinstance, except that a bool is not an int (JSON true must not pass for 1)."""
-    types = types if isinstance(types, tuple) else (types,)
-    if isinstance(value, bool) and bool not in types:
-        return False
-    return isinstance(value, types)
-
-
-def _type_name(types: type | tuple[type, ...]) -> str:
-    types = types if isinstance(types, tuple) else (types,)
-    return " or ".join({"str": "string", "int": "integer", "float": "number", "bool": "boolean",
-                        "dict": "object", "list": "array"}[t.__name__] for t in types)
-
-
-def _check_keys(obj: Mapping, keys: Mapping[str, type | tuple[type, ...]], where: str, path: Path) -> None:
-    for key, types in keys.items():
-        if key not in obj:
-            raise ManifestError(f"{path}: {where} lacks {key!r} (expected {_type_name(types)})")
-        if not _is(obj[key], types):
-            raise ManifestError(f"{path}: {where}[{key!r}] should be {_type_name(types)}, "
-                                f"found {type(obj[key]).__name__} {_short(obj[key])}")
-
-
-def _short(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _plain_file_name(name: str) -> bool:
-    """A bare file name inside the bundle (no directories, no '..', not hidden)."""
-    return bool(name) and name == os.path.basename(name) and not name.startswith(".") and "\\" not in name
-
-
-def _sat_ids(value: list, where: str, path: Path) -> list[int]:
-    if not value or not all(_is(v, int) and v >= 0 for v in value) or len(set(value)) != len(value):
-        raise ManifestError(f"{path}: {where} should be a non-empty list of distinct satellite ids >= 0, "
-                            f"found {_short(value)}")
-    return list(value)
-
-
-def read_manifest(bundle: str | Path) -> dict:
-    """Read and validate ``manifest.json`` (checks 1-4 of the module docstring); returns the dict.
-
-    The ObservationSpec it names must be, hash for hash, the one this flight build encodes.
-    """
-    return _read_manifest(Path(bundle))[0]
-
-
-def _read_manifest(bundle: Path) -> tuple[dict, ObservationSpec, str]:
-    """(manifest, the flight build's spec for it, sha256 of the manifest file)."""
-    if not bundle.is_dir():
-        raise BundleFileMissingError(f"policy bundle {bundle} not found (expected a directory "
-                                     f"holding {MANIFEST} and .onnx files)")
-    path = bundle / MANIFEST
-    try:
-        size = path.stat().st_size
-    except FileNotFoundError:
-        raise BundleFileMissingError(f"policy bundle {bundle} has no {MANIFEST}") from None
-    if size > MAX_MANIFEST_BYTES:
-        raise ManifestError(f"{path} is {size} bytes, over the {MAX_MANIFEST_BYTES}-byte limit")
-    raw = path.read_bytes()
-    try:
-        manifest = json.loads(raw)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ManifestError(f"{path} is not valid JSON: {exc}") from None
-    if not isinstance(manifest, dict):
-        raise ManifestError(f"{path} should hold a JSON object, found {type(manifest).__name__}")
-
-    fmt, version = manifest.get("format"), manifest.get("format_version")
-    if fmt != BUNDLE_FORMAT:
-        raise BundleVersionError(f"{path}: format {_short(fmt)} is not {BUNDLE_FORMAT!r}: not an eomarl "
-                                 "policy bundle")
-    if not _is(version, int) or version not in SUPPORTED_FORMAT_VERSIONS:
-        raise BundleVersionError(f"{path}: bundle format_version {_short(version)} is not supported by this "
-                                 f"flight build (it reads {sorted(SUPPORTED_FORMAT_VERSIONS)}); "
-                                 "re-export the policy with a matching ground release")
-
-    _check_keys(manifest, _TOP_LEVEL, "manifest", path)
-    _check_keys(manifest["observation_spec"], _SPEC_KEYS, "observation_spec", path)
-    for name, entry in manifest["files"].items():
-        if not _plain_file_name(name) or name == MANIFEST:
-            raise ManifestError(f"{path}: files lists {name!r}; only plain file names inside the bundle "
-                                "(no directories, not the manifest itself) are allowed")
-        if not isinstance(entry, dict):
-            raise ManifestError(f"{path}: files[{name!r}] should be an object, found {_short(entry)}")
-        _check_keys(entry, _FILE_KEYS, f"files[{name!r}]", path)
-        sha = entry["sha256"]
-        if len(sha) != 64 or any(c not in "0123456789abcdef" for c in sha):
-            raise ManifestError(f"{path}: files[{name!r}].sha256 should be 64 lowercase hex digits, "
-                                f"found {_short(sha)}")
-    satellites = _sat_ids(manifest["satellites"], "satellites", path)
-    if not manifest["policies"]:
-        raise ManifestError(f"{path}: policies is empty")
-    covered: list[int] = []
-    for i, entry in enumerate(manifest["policies"]):
-        if not isinstance(entry, dict):
-            raise ManifestError(f"{path}: policies[{i}] should be an object, found {_short(entry)}")
-        _check_keys(entry, _POLICY_KEYS, f"policies[{i}]", path)
-        _check_keys(entry["selftest"], _SELFTEST_KEYS, f"policies[{i}].selftest", path)
-        covered += _sat_ids(entry["satellites"], f"policies[{i}].satellites", path)
-        if entry["file"] not in manifest["files"]:
-            raise ManifestError(f"{path}: policies[{i}] names {entry['file']!r}, which files does not list")
-    if sorted(covered) != sorted(satellites):
-        raise ManifestError(f"{path}: policies cover satellites {sorted(covered)}, the bundle lists {satellites}")
-    if manifest["centralised"] and len(manifest["policies"]) != 1:
-        raise ManifestError(f"{path}: a centralised bundle holds exactly one joint policy, "
-                            f"found {len(manifest['policies'])}")
-    spec = check_spec(manifest, path)
-    return manifest, spec, hashlib.sha256(raw).hexdigest()
-
-
-def check_spec(manifest: Mapping, where: str | Path = "bundle") -> ObservationSpec:
-    """The flight build's ObservationSpec for the manifest; SpecMismatchError naming what differs."""
-    entry = manifest["observation_spec"]
-    name, k = entry["name"], entry["k"]
-    try:
-        flight = get_spec(name, k)
-    except SpecError as exc:
-        raise SpecMismatchError(f"{where}: observation spec {name!r} (K={k}) is unknown to this flight "
-                                f"build: {exc}") from None
-    claimed = {key: entry[key] for key in ("name", "version", "k", "time_scale_s", "fields")}
-    blob = json.dumps(claimed, sort_keys=True, separators=(",", ":")).encode()
-    if hashlib.sha256(blob).hexdigest() != entry["hash"]:
-        raise ManifestError(f"{where}: observation_spec hash {entry['hash'][:12]} does not match its own "
-                            "name/version/k/time_scale_s/fields (manifest edited by hand?)")
-    if entry["hash"] != flight.hash:
-        raise SpecMismatchError(f"{where}: observation spec {name!r} differs between the bundle "
-                                f"(hash {entry['hash'][:12]}) and this flight build (hash {flight.hash[:12]}): "
-                                f"{_spec_diff(claimed, flight.to_dict())}")
-    if entry["obs_dim"] != flight.obs_dim:
-        raise ManifestError(f"{where}: observation_spec.obs_dim is {entry['obs_dim']}, its {len(entry['fields'])} "
-                            "fields say otherwise")
-    names = action_names(flight.k)
-    if list(manifest["actions"]) != names:
-        raise SpecMismatchError(f"{where}: action list {manifest['actions']} differs from this flight "
-                                f"build's {names}")
-    return flight
-
-
-def _spec_diff(bundle: Mapping, flight: Mapping) -> str:
-    diffs = [f"{key} {bundle[key]!r} vs {flight[key]!r}" for key in ("version", "k", "time_scale_s")
-             if bundle[key] != flight[key]]
-    b_fields, f_fields = list(bundle["fields"]), list(flight["fields"])
-    if b_fields != f_fields:
-        if len(b_fields) != len(f_fields):
-            diffs.append(f"{len(b_fields)} fields vs {len(f_fields)}")
-        first = next((i for i, (a, b) in enumerate(zip(b_fields, f_fields, strict=False)) if a != b), None)
-        if first is not None:
-            diffs.append(f"field {first} is {b_fields[first]!r} vs {f_fields[first]!r}")
-        missing = [f for f in f_fields if f not in b_fields]
-        extra = [f for f in b_fields if f not in f_fields]
-        if missing:
-            diffs.append(f"bundle lacks {missing}")
-        if extra:
-            diffs.append(f"bundle adds {extra}")
-    return "; ".join(diffs) or "same content, different hash"
-
-
 # ------------------------------------------------------------------------ files
 def sha256_file(path: str | Path) -> str:
     """Hex sha256 of a file, read in 1 MiB blocks."""
@@ -365,36 +143,6 @@ def sha256_file(path: str | Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
-
-
-def _read_verified(bundle: Path, name: str, entry: Mapping, max_bytes: int | None) -> bytes:
-    """The file's bytes, after checking size bounds, the manifest's size and its sha256."""
-    path = bundle / name
-    try:
-        size = path.stat().st_size
-    except FileNotFoundError:
-        raise BundleFileMissingError(f"policy bundle {bundle} lacks {name}, which its manifest lists") from None
-    if max_bytes is not None and not MIN_MODEL_BYTES <= size <= max_bytes:
-        raise ModelFileError(f"{path} is {size} bytes, outside the sane range "
-                             f"[{MIN_MODEL_BYTES}, {max_bytes}] for an ONNX actor")
-    if size != entry["bytes"]:
-        raise BundleHashError(f"{path} is {size} bytes, the manifest says {entry['bytes']} "
-                              "(truncated or replaced)")
-    data = path.read_bytes()
-    found = hashlib.sha256(data).hexdigest()
-    if found != entry["sha256"]:
-        raise BundleHashError(f"{path} has sha256 {found[:16]}..., the manifest says "
-                              f"{entry['sha256'][:16]}... (tampered or corrupted)")
-    return data
-
-
-def _verify_other_files(bundle: Path, manifest: Mapping, skip: str, require_all: bool) -> None:
-    for name, entry in manifest["files"].items():
-        if name == skip:
-            continue
-        if not (bundle / name).exists() and not require_all:
-            continue  # another satellite's file: a satellite may carry only its own
-        _read_verified(bundle, name, entry, max_bytes=None)
 
 
 # ------------------------------------------------------------------------ sessions
@@ -610,8 +358,8 @@ def _load(bundle: Path, entry: Mapping, manifest: dict, spec: ObservationSpec, b
     t0 = time.perf_counter()
     file = entry["file"]
     # Hash and parse the same bytes: nothing can change the file between the check and the load.
-    data = _read_verified(bundle, file, manifest["files"][file], max_model_bytes)
-    _verify_other_files(bundle, manifest, skip=file, require_all=require_all)
+    data = read_verified_file(bundle, file, manifest["files"][file], MIN_MODEL_BYTES, max_model_bytes)
+    verify_listed_files(bundle, manifest["files"], skip=file, require_all=require_all, max_bytes=max_model_bytes)
     path = bundle / file
     session = _create_session(data, path)
     satellites = entry["satellites"]
@@ -647,17 +395,18 @@ def _sat_id(sat_id: Any) -> int:
     return int(sat_id)
 
 
-def load_bundle(path: str | Path, sat_id: int, *, max_model_bytes: int = MAX_MODEL_BYTES,
+def load_bundle(path: str | Path, sat_id: int, *, trust: TrustStore, max_model_bytes: int = MAX_MODEL_BYTES,
                 require_all_files: bool = False) -> FlightPolicy:
     """Verify a policy bundle and return satellite ``sat_id``'s actor, warmed up.
 
     Raises a :class:`BundleError` subclass naming what differs (see the module docstring
-    for the checks). Other satellites' files may be absent (``require_all_files=False``); any
+    for the checks); ``trust`` holds the public keys the bundle may be signed with. Other
+    satellites' files may be absent (``require_all_files=False``); any
     that are present must match their sha256 too.
     """
     bundle = Path(path)
     sat = _sat_id(sat_id)
-    manifest, spec, bundle_id = _read_manifest(bundle)
+    manifest, spec, bundle_id = _read_manifest(bundle, trust)
     if sat not in manifest["satellites"]:
         raise SatelliteNotInBundleError(f"policy bundle {bundle} controls satellites {manifest['satellites']}, "
                                         f"not {sat}")
@@ -676,10 +425,11 @@ def load_bundle(path: str | Path, sat_id: int, *, max_model_bytes: int = MAX_MOD
     return policy
 
 
-def load_joint_bundle(path: str | Path, *, max_model_bytes: int = MAX_MODEL_BYTES) -> JointFlightPolicy:
+def load_joint_bundle(path: str | Path, *, trust: TrustStore,
+                      max_model_bytes: int = MAX_MODEL_BYTES) -> JointFlightPolicy:
     """Verify a centralised bundle and return its joint policy (BundleError if not centralised)."""
     bundle = Path(path)
-    manifest, spec, bundle_id = _read_manifest(bundle)
+    manifest, spec, bundle_id = _read_manifest(bundle, trust)
     if not manifest["centralised"]:
         raise BundleError(f"policy bundle {bundle} is decentralised ({manifest['algorithm']}): load each "
                           "satellite's actor with load_bundle(path, sat_id)")
@@ -689,26 +439,28 @@ def load_joint_bundle(path: str | Path, *, max_model_bytes: int = MAX_MODEL_BYTE
     return policy
 
 
-def verify_bundle(path: str | Path, *, max_model_bytes: int = MAX_MODEL_BYTES) -> dict:
+def verify_bundle(path: str | Path, *, trust: TrustStore, max_model_bytes: int = MAX_MODEL_BYTES) -> dict:
     """Check a whole bundle: every listed file present and verified, every policy loaded and self-tested.
 
     For the ground and for installers: returns the manifest, raises a BundleError otherwise.
     """
     bundle = Path(path)
-    manifest = read_manifest(bundle)
+    manifest = read_manifest(bundle, trust)
     if manifest["centralised"]:
-        load_joint_bundle(bundle, max_model_bytes=max_model_bytes)
+        load_joint_bundle(bundle, trust=trust, max_model_bytes=max_model_bytes)
     else:
         for sat in manifest["satellites"]:
-            load_bundle(bundle, sat, max_model_bytes=max_model_bytes, require_all_files=True)
+            load_bundle(bundle, sat, trust=trust, max_model_bytes=max_model_bytes, require_all_files=True)
     return manifest
 
 
 __all__ = [
-    "BUNDLE_FORMAT", "FORMAT_VERSION", "MANIFEST", "MAX_MODEL_BYTES", "MIN_MODEL_BYTES", "SELFTEST_TOLERANCE",
-    "SUPPORTED_FORMAT_VERSIONS", "BundleError", "BundleFileMissingError", "BundleHashError", "BundleVersionError",
-    "CentralisedBundleError", "CorruptModelError", "FlightPolicy", "JointFlightPolicy", "ManifestError",
-    "ModelFileError", "ModelSignatureError", "PolicyInputError", "PolicyOutputError", "PolicySelfTestError",
-    "SatelliteNotInBundleError", "SpecMismatchError", "check_spec", "expected_signature", "load_bundle",
+    "BUNDLE_FORMAT", "FORMAT_VERSION", "MANIFEST", "MAX_MANIFEST_BYTES", "MAX_MODEL_BYTES", "MIN_MODEL_BYTES",
+    "SELFTEST_TOLERANCE", "SIGNATURE_FILE", "SUPPORTED_FORMAT_VERSIONS", "BundleError", "BundleFileMissingError",
+    "BundleFileTypeError", "BundleHashError", "BundleSignatureError", "BundleVersionError", "CentralisedBundleError",
+    "CorruptModelError", "FlightPolicy", "JointFlightPolicy", "ManifestError", "ModelFileError",
+    "ModelSignatureError", "PolicyInputError", "PolicyOutputError", "PolicySelfTestError", "RevokedKeyError",
+    "SatelliteNotInBundleError", "SpecMismatchError", "TrustStore", "UnsignedBundleError", "UntrustedKeyError",
+    "check_spec", "expected_signature", "load_bundle",
     "load_joint_bundle", "read_manifest", "session_options", "sha256_file", "verify_bundle",
 ]
