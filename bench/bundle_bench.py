@@ -36,11 +36,11 @@ _FLIGHT_SCRIPT = r"""
 import json, sys, time
 t0 = time.perf_counter()
 import numpy as np
-from flight.policy import load_bundle
+from flight.policy import TrustStore, load_bundle
 t_import = time.perf_counter() - t0
 bundle, data, calls = sys.argv[1], sys.argv[2], int(sys.argv[3])
 t1 = time.perf_counter()
-policy = load_bundle(bundle, 0)
+policy = load_bundle(bundle, 0, trust=TrustStore.from_strings([sys.argv[5]]))
 t_load = time.perf_counter() - t1
 arrays = np.load(data)
 obs, mask = arrays["obs"], arrays["mask"]
@@ -122,7 +122,7 @@ def run(quick: bool = False) -> dict:
     """Measure and return the numbers (latencies in microseconds, RSS in MiB) and target verdicts."""
     import torch
 
-    from flight.policy import load_bundle
+    from flight.policy import TrustStore, load_bundle
     from ground.export import export_policy, rollout_observations
 
     torch.set_num_threads(1)
@@ -135,7 +135,7 @@ def run(quick: bool = False) -> dict:
         t0 = time.perf_counter()
         result = export_policy(policy, Path(tmp) / "bundle", observations=(obs_all, mask_all))
         export_s = time.perf_counter() - t0
-        flight = load_bundle(result.out, 0)
+        flight = load_bundle(result.out, 0, trust=TrustStore.from_public_keys([result.signing_key.public_bytes]))
         ort_ns, ort_actions = _time_ort(flight, obs, mask, calls)
         torch_ns = _time_torch(policy.actors[0], obs, mask, calls)
 
@@ -145,7 +145,8 @@ def run(quick: bool = False) -> dict:
         repo = Path(__file__).resolve().parent.parent
         env["PYTHONPATH"] = os.pathsep.join([str(repo), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
         proc = subprocess.run([sys.executable, "-c", _FLIGHT_SCRIPT, str(result.out), str(data), str(calls),
-                               json.dumps(FORBIDDEN_IN_FLIGHT)], capture_output=True, text=True, env=env,
+                               json.dumps(FORBIDDEN_IN_FLIGHT), result.signing_key.public_string],
+                              capture_output=True, text=True, env=env,
                               cwd=tmp, timeout=300)
         if proc.returncode != 0:
             raise RuntimeError(f"flight subprocess failed: {proc.stderr[-2000:]}")

@@ -26,6 +26,10 @@ loaded by :func:`flight.policy.load_bundle` itself; logits must agree to
 :data:`PARITY_TOLERANCE` and greedy actions must be identical, or the export fails and leaves
 nothing behind. The bundle is assembled in a temporary directory beside ``out`` and renamed
 into place only once it passes.
+
+Every manifest written is signed (Ed25519, ``manifest.sig``, :mod:`flight.bundle_trust`) with
+``--signing-key`` or the default key of :mod:`ground.bundle_signing`; parity and the final check
+load the bundle trusting that key only.
 """
 
 from __future__ import annotations
@@ -50,6 +54,9 @@ import torch
 import torch.nn as nn
 
 from flight import policy as flight_policy
+from flight.bundle_trust import TrustStore
+from ground.bundle_signing import SigningKey, resolve_signing_key, sign_bundle
+from ground.io import replace_dir
 from interfaces.actions import Action, action_names
 from interfaces.errors import EomarlError
 from interfaces.observation import ObservationSpec, get_spec, global_state
@@ -295,6 +302,7 @@ class ExportResult:
     parity: list[ParityReport]
     wall_s: float
     files: dict[str, dict] = field(default_factory=dict)
+    signing_key: SigningKey | None = None
 
     @property
     def ok(self) -> bool:
@@ -308,6 +316,9 @@ class ExportResult:
                  f"(hash {m['observation_spec']['hash'][:12]}), opset {m['onnx']['opset']}"]
         for name, entry in self.files.items():
             lines.append(f"  {name}: {entry['bytes'] / 1024:.1f} KiB, sha256 {entry['sha256'][:16]}")
+        if (key := self.signing_key) is not None:
+            lines.append(f"signed with key {key.key_id} ({key.path}{', generated now' if key.created else ''}); "
+                         f"trust it on board with {key.public_string}")
         lines += [p.line() for p in self.parity]
         lines.append(f"exported in {self.wall_s:.1f} s")
         return lines
@@ -346,14 +357,13 @@ def _write(path: Path, data: bytes) -> None:
         os.fsync(f.fileno())
 
 
-def _now_utc() -> str:
-    return dt.datetime.now(dt.UTC).isoformat(timespec="seconds").replace("+00:00", "Z")
-
-
 def export_policy(policy: PolicyLike, out: str | Path, *, source_run: str = "", source_checkpoint: str = "",
                   parity_samples: int = PARITY_SAMPLES, seed: int = 0, force: bool = False,
-                  observations: tuple[np.ndarray, np.ndarray] | None = None) -> ExportResult:
-    """Write ``policy`` as a verified policy bundle in ``out``; ExportError if anything fails.
+                  observations: tuple[np.ndarray, np.ndarray] | None = None,
+                  signing_key: SigningKey | str | Path | None = None) -> ExportResult:
+    """Write ``policy`` as a verified, signed policy bundle in ``out``; ExportError if anything fails.
+
+    ``signing_key``: a loaded key, a private key file, or None for the default key.
 
     ``observations`` (obs (S, N, obs_dim), masks (S, N, A)) replaces the rollout sampling
     (tests, benchmarks); by default ``parity_samples`` are drawn by :func:`rollout_observations`.
@@ -382,6 +392,8 @@ def export_policy(policy: PolicyLike, out: str | Path, *, source_run: str = "", 
     if not np.isfinite(reference).all():
         raise ExportError("the torch policy produces non-finite logits on rollout observations")
     satellites = list(range(n))
+    key = signing_key if isinstance(signing_key, SigningKey) else resolve_signing_key(signing_key)
+    trust = TrustStore.from_public_keys([key.public_bytes])
 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
@@ -409,7 +421,7 @@ def export_policy(policy: PolicyLike, out: str | Path, *, source_run: str = "", 
         manifest: dict[str, Any] = {
             "format": flight_policy.BUNDLE_FORMAT,
             "format_version": flight_policy.FORMAT_VERSION,
-            "created_at": _now_utc(),
+            "created_at": dt.datetime.now(dt.UTC).isoformat(timespec="seconds").replace("+00:00", "Z"),
             "source_run": str(source_run),
             "source_checkpoint": str(source_checkpoint),
             "algorithm": policy.algo,
@@ -426,8 +438,9 @@ def export_policy(policy: PolicyLike, out: str | Path, *, source_run: str = "", 
         }
         manifest_path = tmp / flight_policy.MANIFEST
         _write(manifest_path, (json.dumps(manifest, indent=2) + "\n").encode())
+        sign_bundle(tmp, key)
 
-        reports = [_parity(tmp, name, sats, bool(policy.centralised), p_obs, p_mask, p_ref)
+        reports = [_parity(tmp, name, sats, bool(policy.centralised), p_obs, p_mask, p_ref, trust)
                    for name, sats, _, _, _, p_obs, p_mask, p_ref in jobs]
         failed = [r for r in reports if not r.ok]
         if failed:
@@ -441,24 +454,26 @@ def export_policy(policy: PolicyLike, out: str | Path, *, source_run: str = "", 
                          for r in reports},
         }
         _write(manifest_path, (json.dumps(manifest, indent=2) + "\n").encode())
-        flight_policy.verify_bundle(tmp)
-        _swap_into_place(tmp, out)
+        sign_bundle(tmp, key)
+        flight_policy.verify_bundle(tmp, trust=trust)
+        replace_dir(tmp, out)
     except flight_policy.BundleError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise ExportError(f"the flight loader refuses the exported bundle: {exc}") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return ExportResult(out=out, manifest=manifest, parity=reports, wall_s=time.perf_counter() - t0, files=files)
+    return ExportResult(out=out, manifest=manifest, parity=reports, wall_s=time.perf_counter() - t0, files=files,
+                        signing_key=key)
 
 
 def _parity(bundle: Path, file: str, sats: Sequence[int], centralised: bool, obs: np.ndarray, mask: np.ndarray,
-            reference: np.ndarray) -> ParityReport:
+            reference: np.ndarray, trust: TrustStore) -> ParityReport:
     """Run the parity observations through the bundle as the flight loader loads it."""
     if centralised:
-        loaded = flight_policy.load_joint_bundle(bundle)
+        loaded = flight_policy.load_joint_bundle(bundle, trust=trust)
     else:
-        loaded = flight_policy.load_bundle(bundle, sats[0], require_all_files=True)  # type: ignore[assignment]
+        loaded = flight_policy.load_bundle(bundle, sats[0], trust=trust, require_all_files=True)  # type: ignore[assignment]
     action, logits = loaded.run_batch(obs, mask)
     chosen_valid = np.take_along_axis(mask, action[..., None], axis=-1)[..., 0]
     return ParityReport(file=file, satellites=list(sats), samples=len(obs),
@@ -467,34 +482,17 @@ def _parity(bundle: Path, file: str, sats: Sequence[int], centralised: bool, obs
                         masked_chosen=int(np.sum(~chosen_valid)))
 
 
-def _swap_into_place(tmp: Path, out: Path) -> None:
-    """Rename the finished bundle onto ``out``; an old bundle there is moved aside, then deleted."""
-    old = None
-    if out.exists():
-        old = out.parent / f".{out.name}.old-{os.getpid()}"
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(out, old)
-    os.replace(tmp, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-    with contextlib.suppress(OSError):  # make the rename durable
-        fd = os.open(out.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
 def default_bundle_dir(run_dir: str | Path) -> Path:
     return Path("bundles") / Path(run_dir).resolve().name
 
 
 def export_run(run_dir: str | Path, out: str | Path | None = None, *, which: str = "last",
-               parity_samples: int = PARITY_SAMPLES, seed: int = 0, force: bool = False) -> ExportResult:
+               parity_samples: int = PARITY_SAMPLES, seed: int = 0, force: bool = False,
+               signing_key: str | Path | None = None) -> ExportResult:
     """Export run directory (or ``.pt`` checkpoint) ``run_dir`` to ``out`` (default ``bundles/<run name>``)."""
     from ground.rl.checkpoint import checkpoint_path, load_policy
 
     policy = load_policy(run_dir, which)
     out = Path(out) if out is not None else default_bundle_dir(run_dir)
     return export_policy(policy, out, source_run=str(run_dir), source_checkpoint=str(checkpoint_path(run_dir, which)),
-                         parity_samples=parity_samples, seed=seed, force=force)
+                         parity_samples=parity_samples, seed=seed, force=force, signing_key=signing_key)

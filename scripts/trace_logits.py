@@ -2,7 +2,8 @@
 
 Runs on the flight build only (numpy, onnxruntime, flight, interfaces; no ground, no sim), e.g.
 under qemu: ``qemu-aarch64-static -L SYSROOT SYSROOT/usr/bin/python3.11 scripts/trace_logits.py
-TRACE BUNDLE``. Prints ``{"machine", "numpy", "onnxruntime", "actions", "logits", "decide_s"}``.
+TRACE BUNDLE FLIGHT_TOML`` (the bundle must be signed by a key of FLIGHT_TOML's [bundle]
+trusted_keys, as on board). Prints ``{"machine", "numpy", "onnxruntime", "actions", "logits", "decide_s"}``.
 """
 
 import json
@@ -13,14 +14,16 @@ import time
 import numpy as np
 import onnxruntime
 
+from flight.config import load_config
 from flight.policy import load_bundle
 from interfaces.observation import action_mask, encode
 from interfaces.telemetry import SatelliteTelemetry
 
 
-def main(trace_path: str, bundle: str) -> int:
+def main(trace_path: str, bundle: str, flight_toml: str) -> int:
     trace = json.load(open(trace_path))
-    policy = load_bundle(bundle, int(trace["sat_id"]))
+    trust = load_config(flight_toml).bundle.trust_store()
+    policy = load_bundle(bundle, int(trace["sat_id"]), trust=trust)
     actions, logits, times = [], [], []
     for step in trace["steps"]:
         t = {k: np.asarray(v, dtype=np.int64 if k == "target_id" else np.float64) for k, v in step["telemetry"].items()}
@@ -37,4 +40,4 @@ def main(trace_path: str, bundle: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(*sys.argv[1:3]))
+    sys.exit(main(*sys.argv[1:4]))

@@ -26,6 +26,7 @@ import sys
 import tarfile
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -133,15 +134,18 @@ def verify_aarch64(bundle: Path, sat_id: int, trace: dict, trace_path: Path, wor
     for name, config in (("default_flight_toml", pkg_dir / "config/flight.toml"), ("emulation_budget", None)):
         if config is None:
             config = work / "qemu.toml"
+            shipped = tomllib.loads((pkg_dir / "config/flight.toml").read_text()).get("bundle", {})
             config.write_text("# emulation is 15-35x slower: a generous policy budget\n"
-                              "[decision]\npolicy_budget_s = 1.0\ndecision_budget_s = 1.0\n")
+                              "[decision]\npolicy_budget_s = 1.0\ndecision_budget_s = 1.0\n"
+                              f"[bundle]\ntrusted_keys = {json.dumps(shipped.get('trusted_keys', []))}\n")
         r = replay_trace(trace, [*py, "-m", "flight"], pkg_dir / "bundle", work / f"replay-{name}", config=config,
                          env=env, startup_timeout_s=180, decision_timeout_s=30)
         replays[name] = {**_compare(trace, r), "latency": _summary(r["latency_s"]),
                          "startup_s": round(r["startup_s"], 2), "exit_code": r["exit_code"],
                          "health": r["health"], "config": config.read_text()}
-    logits_run = subprocess.run([*py, str(ROOT / "scripts/trace_logits.py"), str(trace_path), str(pkg_dir / "bundle")],
-                                env=env, capture_output=True, text=True, check=True)
+    logits_run = subprocess.run([*py, str(ROOT / "scripts/trace_logits.py"), str(trace_path), str(pkg_dir / "bundle"),
+                                 str(pkg_dir / "config" / "flight.toml")], env=env, capture_output=True, text=True,
+                                check=True)
     arm = json.loads(logits_run.stdout)
     ref = np.array([s["logits"] for s in trace["steps"]])
     got = np.array(arm["logits"])

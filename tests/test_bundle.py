@@ -14,12 +14,14 @@ import torch
 from onnx import TensorProto, helper
 
 from flight import policy as fp
+from ground.bundle_signing import ground_trust, resolve_signing_key, sign_bundle, trusted_key_strings
 from ground.export import StaticPolicy, export_policy, rollout_observations, torch_logits
 from ground.rl.nets import Actor
 from interfaces import DEFAULT_SPEC, EomarlError, SpecError
 
 torch.set_num_threads(1)
 SAMPLES = 2_000
+TRUST = ground_trust()  # the test session's default signing key (tests/conftest.py)
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +56,12 @@ def _write_manifest(bundle: Path, manifest: dict, rehash: bool = True) -> None:
                 data = (bundle / name).read_bytes()
                 entry.update(sha256=hashlib.sha256(data).hexdigest(), bytes=len(data))
     (bundle / fp.MANIFEST).write_text(json.dumps(manifest))
+    _sign(bundle)
+
+
+def _sign(bundle: Path) -> None:
+    """Re-sign the manifest with the trusted key, as a (faulty) ground would: the deeper checks must still refuse."""
+    sign_bundle(bundle, resolve_signing_key(None))
 
 
 def _respec(entry: dict, **changes) -> None:
@@ -105,7 +113,7 @@ def _replace_model(bundle: Path, data: bytes, retest: bool = False) -> None:
 
 # ------------------------------------------------------------------ the happy path
 def test_load_bundle_exposes_spec_manifest_and_identity(bundle):
-    policy = fp.load_bundle(bundle, 0)
+    policy = fp.load_bundle(bundle, 0, trust=TRUST)
     assert isinstance(policy, fp.FlightPolicy)
     assert policy.sat_id == 0 and policy.spec == DEFAULT_SPEC and policy.spec.hash == DEFAULT_SPEC.hash
     m = policy.manifest
@@ -119,7 +127,7 @@ def test_load_bundle_exposes_spec_manifest_and_identity(bundle):
 
 def test_decide_matches_torch_and_greedy_actions_are_identical(exported):
     out, policy_t, obs, mask = exported
-    policy = fp.load_bundle(out, 0)
+    policy = fp.load_bundle(out, 0, trust=TRUST)
     reference = torch_logits(policy_t, obs, mask)[:, 0]
     got = np.stack([policy.decide(o, m)[1] for o, m in zip(obs[:, 0], mask[:, 0], strict=True)])
     actions = np.array([policy.decide(o, m)[0] for o, m in zip(obs[:, 0], mask[:, 0], strict=True)])
@@ -133,7 +141,7 @@ def test_decide_matches_torch_and_greedy_actions_are_identical(exported):
 
 def test_masked_actions_are_never_chosen(exported):
     out, _, obs, _ = exported
-    policy = fp.load_bundle(out, 0)
+    policy = fp.load_bundle(out, 0, trust=TRUST)
     rng = np.random.default_rng(1)
     for o in obs[::10, 0]:
         free_logits = policy.decide(o, np.ones(7, dtype=bool))[1]
@@ -152,7 +160,7 @@ def test_masked_actions_are_never_chosen(exported):
 
 
 def test_decide_refuses_bad_inputs(bundle):
-    policy = fp.load_bundle(bundle, 0)
+    policy = fp.load_bundle(bundle, 0, trust=TRUST)
     good_obs, good_mask = np.zeros(22, np.float32), np.ones(7, bool)
     for obs, mask, match in [(np.zeros(21, np.float32), good_mask, "shape"),
                              (np.zeros((1, 22), np.float32), good_mask, "shape"),
@@ -175,13 +183,13 @@ def test_session_settings():
 # ------------------------------------------------------------------ refusals
 def test_refuses_missing_bundle_manifest_and_model(bundle, tmp_path):
     with pytest.raises(fp.BundleFileMissingError, match="not found"):
-        fp.load_bundle(tmp_path / "nowhere", 0)
+        fp.load_bundle(tmp_path / "nowhere", 0, trust=TRUST)
     (bundle / "sat-0.onnx").unlink()
     with pytest.raises(fp.BundleFileMissingError, match="lacks sat-0.onnx"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
     (bundle / fp.MANIFEST).unlink()
     with pytest.raises(fp.BundleFileMissingError, match="no manifest.json"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 def test_refuses_tampered_model(bundle):
@@ -189,7 +197,7 @@ def test_refuses_tampered_model(bundle):
     data[len(data) // 2] ^= 0x01  # one bit of one weight: same size, different hash
     (bundle / "sat-0.onnx").write_bytes(bytes(data))
     with pytest.raises(fp.BundleHashError, match="sha256") as err:
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
     assert err.value.code == "hash_mismatch"
 
 
@@ -197,25 +205,25 @@ def test_refuses_truncated_model(bundle):
     data = (bundle / "sat-0.onnx").read_bytes()
     (bundle / "sat-0.onnx").write_bytes(data[: len(data) // 2])
     with pytest.raises(fp.BundleHashError, match="truncated"):  # the manifest's size catches it first
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
     _write_manifest(bundle, _manifest(bundle))  # a consistent manifest over a torn file: onnxruntime must refuse
     with pytest.raises(fp.CorruptModelError, match="not a loadable ONNX model"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 def test_refuses_corrupt_model_even_with_matching_hash(bundle):
     _replace_model(bundle, b"\x08\x07" + bytes(range(256)) * 8)
     with pytest.raises(fp.CorruptModelError) as err:
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
     assert err.value.code == "model_corrupt" and "sat-0.onnx" in str(err.value)
 
 
 def test_refuses_implausible_file_sizes(bundle):
-    with pytest.raises(fp.ModelFileError, match="outside the sane range"):
-        fp.load_bundle(bundle, 0, max_model_bytes=1024)
+    with pytest.raises(fp.ModelFileError, match="over the 1024-byte limit"):
+        fp.load_bundle(bundle, 0, max_model_bytes=1024, trust=TRUST)
     _replace_model(bundle, b"\x08\x07")
     with pytest.raises(fp.ModelFileError, match="2 bytes"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 def test_refuses_spec_hash_mismatch(bundle):
@@ -223,7 +231,7 @@ def test_refuses_spec_hash_mismatch(bundle):
     _respec(manifest["observation_spec"], time_scale_s=6000.0)
     _write_manifest(bundle, manifest, rehash=False)
     with pytest.raises(fp.SpecMismatchError, match=r"time_scale_s 6000.0 vs 5700.0") as err:
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
     assert isinstance(err.value, SpecError) and DEFAULT_SPEC.hash[:12] in str(err.value)
 
     manifest = _manifest(bundle)
@@ -232,13 +240,13 @@ def test_refuses_spec_hash_mismatch(bundle):
     _respec(manifest["observation_spec"])
     _write_manifest(bundle, manifest, rehash=False)
     with pytest.raises(fp.SpecMismatchError, match="field 0 is 'storage_fraction' vs 'battery_fraction'"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
     manifest = _manifest(bundle)
     _respec(manifest["observation_spec"], name="eomarl-v9")
     _write_manifest(bundle, manifest, rehash=False)
     with pytest.raises(fp.SpecMismatchError, match="unknown to this flight build"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 def test_refuses_a_manifest_whose_spec_hash_was_edited_alone(bundle):
@@ -246,19 +254,19 @@ def test_refuses_a_manifest_whose_spec_hash_was_edited_alone(bundle):
     manifest["observation_spec"]["hash"] = "0" * 64
     _write_manifest(bundle, manifest, rehash=False)
     with pytest.raises(fp.ManifestError, match="does not match its own"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 def test_refuses_a_model_stamped_for_another_spec(bundle):
     _replace_model(bundle, _handmade(spec_hash="f" * 64))
     with pytest.raises(fp.SpecMismatchError, match="exported for observation spec hash ffffffffffff"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 def test_refuses_a_model_of_another_satellite(bundle):
     _replace_model(bundle, _handmade(satellites="3"))
     with pytest.raises(fp.SatelliteNotInBundleError, match="files swapped"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 @pytest.mark.parametrize(("model", "match"), [
@@ -271,12 +279,12 @@ def test_refuses_a_model_of_another_satellite(bundle):
 def test_refuses_wrong_model_signature(bundle, model, match):
     _replace_model(bundle, _handmade(**model))
     with pytest.raises(fp.ModelSignatureError, match=match):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 def test_a_correct_handmade_model_loads(bundle):
     _replace_model(bundle, _handmade(), retest=True)  # guards the signature tests: only their one change is refused
-    assert fp.load_bundle(bundle, 0).decide(np.ones(22, np.float32), np.ones(7, bool))[0] == 0
+    assert fp.load_bundle(bundle, 0, trust=TRUST).decide(np.ones(22, np.float32), np.ones(7, bool))[0] == 0
 
 
 @pytest.mark.parametrize(("change", "match"), [
@@ -287,7 +295,7 @@ def test_a_correct_handmade_model_loads(bundle):
 def test_refuses_unknown_format_version(bundle, change, match):
     _write_manifest(bundle, {**_manifest(bundle), **change}, rehash=False)
     with pytest.raises(fp.BundleVersionError, match=match) as err:
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
     assert err.value.code == "unsupported_format"
 
 
@@ -305,20 +313,22 @@ def test_refuses_manifest_schema_violations(bundle):
     for manifest, match in cases:
         _write_manifest(bundle, manifest, rehash=False)
         with pytest.raises(fp.BundleError, match=match):
-            fp.load_bundle(bundle, 0)
+            fp.load_bundle(bundle, 0, trust=TRUST)
     (bundle / fp.MANIFEST).write_text("{not json")
+    _sign(bundle)
     with pytest.raises(fp.ManifestError, match="not valid JSON"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
     (bundle / fp.MANIFEST).write_text("[]")
+    _sign(bundle)
     with pytest.raises(fp.ManifestError, match="JSON object"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 def test_refuses_unknown_satellite(bundle):
     with pytest.raises(fp.SatelliteNotInBundleError, match=r"controls satellites \[0\], not 5"):
-        fp.load_bundle(bundle, 5)
+        fp.load_bundle(bundle, 5, trust=TRUST)
     with pytest.raises(fp.SatelliteNotInBundleError, match="integer"):
-        fp.load_bundle(bundle, "0")  # type: ignore[arg-type]
+        fp.load_bundle(bundle, "0", trust=TRUST)  # type: ignore[arg-type]
 
 
 def test_refuses_when_selftest_vectors_do_not_reproduce(bundle):
@@ -327,18 +337,18 @@ def test_refuses_when_selftest_vectors_do_not_reproduce(bundle):
     empty["policies"][0]["selftest"] = {"obs": [], "action_mask": [], "logits": [], "action": []}
     _write_manifest(bundle, empty, rehash=False)
     with pytest.raises(fp.PolicySelfTestError, match="no self-test vectors"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
     manifest = original
     manifest["policies"][0]["selftest"]["logits"][0][0] += 0.01
     _write_manifest(bundle, manifest, rehash=False)
     with pytest.raises(fp.PolicySelfTestError, match="differ from the export's"):
-        fp.load_bundle(bundle, 0)
+        fp.load_bundle(bundle, 0, trust=TRUST)
 
 
 def test_every_error_is_an_eomarl_error_with_a_code():
-    errors = [v for v in vars(fp).values()
-              if isinstance(v, type) and issubclass(v, Exception) and v.__module__ == fp.__name__]
-    assert len(errors) >= 12
+    errors = [v for v in (getattr(fp, name) for name in fp.__all__)
+              if isinstance(v, type) and issubclass(v, Exception)]
+    assert len(errors) >= 17 and fp.UntrustedKeyError in errors and fp.BundleFileTypeError in errors
     codes = [e.code for e in errors]
     assert len(set(codes)) == len(codes)
     for e in errors:
@@ -349,8 +359,9 @@ def test_a_flight_process_loads_and_decides_without_torch(exported):
     import subprocess
     import sys
 
-    script = ("import sys, numpy as np; from flight.policy import load_bundle; "
-              f"p = load_bundle({str(exported[0])!r}, 0); "
+    key = trusted_key_strings(TRUST)[0]
+    script = ("import sys, numpy as np; from flight.policy import TrustStore, load_bundle; "
+              f"p = load_bundle({str(exported[0])!r}, 0, trust=TrustStore.from_strings([{key!r}])); "
               "a, _ = p.decide(np.zeros(22, np.float32), np.ones(7, bool)); "
               "print(a, sorted(m for m in ('torch', 'onnx', 'sim', 'ground', 'pydantic') if m in sys.modules))")
     root = Path(__file__).resolve().parent.parent

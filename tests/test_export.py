@@ -16,11 +16,13 @@ from typer.testing import CliRunner
 
 from flight import policy as fp
 from ground import export as ex
+from ground.bundle_signing import ground_trust
 from ground.rl.nets import Actor, JointActor
 from interfaces import DEFAULT_SPEC, action_names
 from interfaces.baselines import random_actions
 
 torch.set_num_threads(1)
+TRUST = ground_trust()  # the test session's default signing key (tests/conftest.py)
 TINY = {"num_envs": 4, "rollout_steps": 8, "ppo_epochs": 1, "num_minibatches": 1, "hidden": [16, 16]}
 
 
@@ -85,7 +87,7 @@ def test_onnx_graph_is_the_pinned_inference_signature(single):
 
 def test_dynamic_batch_axis(single):
     out, policy, _ = single
-    loaded = fp.load_bundle(out, 0)
+    loaded = fp.load_bundle(out, 0, trust=TRUST)
     rng = np.random.default_rng(0)
     for batch in (1, 5, 3000):
         obs = rng.uniform(-1, 1, (batch, 22)).astype(np.float32)
@@ -111,7 +113,8 @@ def test_manifest_records_provenance_spec_actions_and_every_sha256(single):
     assert (m["algorithm"], m["scenario"], m["training_env_steps"], m["centralised"]) == ("ppo", "single", 77, False)
     assert m["source_run"] == "runs/single-test"
     assert dt.datetime.fromisoformat(m["created_at"].replace("Z", "+00:00")).tzinfo is not None
-    on_disk = {p.name for p in out.iterdir()} - {fp.MANIFEST}
+    on_disk = {p.name for p in out.iterdir()} - {fp.MANIFEST, fp.SIGNATURE_FILE}
+    assert (out / fp.SIGNATURE_FILE).is_file()  # every export is signed
     assert set(m["files"]) == on_disk == {"sat-0.onnx"}
     for name, entry in m["files"].items():
         assert entry["sha256"] == fp.sha256_file(out / name) and entry["bytes"] == (out / name).stat().st_size
@@ -177,14 +180,14 @@ def test_centralised_bundle_is_one_joint_policy_refused_for_a_single_satellite(s
     policy = ex.StaticPolicy.for_scenario("cluster", [joint], algo="cppo", centralised=True)
     result = ex.export_policy(policy, tmp_path / "cppo", parity_samples=2_000, seed=4)
     out = result.out
-    assert sorted(p.name for p in out.iterdir()) == ["joint.onnx", "manifest.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["joint.onnx", "manifest.json", "manifest.sig"]
     m = result.manifest
     assert m["centralised"] and m["satellites"] == [0, 1, 2, 3] and m["policies"][0]["satellites"] == [0, 1, 2, 3]
     for sat in (0, 3):
         with pytest.raises(fp.CentralisedBundleError, match="needs every satellite's observation") as err:
-            fp.load_bundle(out, sat)
+            fp.load_bundle(out, sat, trust=TRUST)
         assert err.value.code == "centralised_bundle"
-    hub = fp.load_joint_bundle(out)
+    hub = fp.load_joint_bundle(out, trust=TRUST)
     obs, mask = _real_observations("cluster", 500, seed=9, num_envs=8)
     ref = ex.torch_logits(policy, obs, mask)
     for o, k, r in zip(obs[:100], mask[:100], ref[:100], strict=True):
@@ -194,7 +197,7 @@ def test_centralised_bundle_is_one_joint_policy_refused_for_a_single_satellite(s
     actions, logits = hub.run_batch(obs.reshape(len(obs), -1), mask)
     assert np.max(np.abs(logits - ref)) <= 1e-5 and np.array_equal(actions, ref.argmax(-1))
     with pytest.raises(fp.BundleError, match="decentralised"):
-        fp.load_joint_bundle(single[0])
+        fp.load_joint_bundle(single[0], trust=TRUST)
 
 
 # ------------------------------------------------------------------ end to end
@@ -214,8 +217,8 @@ def test_end_to_end_train_export_and_flight_parity_on_10000_rollout_observations
     res = CliRunner().invoke(app, ["export", str(trained_mappo), "--out", str(out)])
     assert res.exit_code == 0, res.output
     assert "10,000 rollout observations" in res.output and "greedy actions identical" in res.output
-    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "sat-0.onnx", "sat-1.onnx", "sat-2.onnx",
-                                                      "sat-3.onnx"]
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "manifest.sig", "sat-0.onnx", "sat-1.onnx",
+                                                      "sat-2.onnx", "sat-3.onnx"]
     m = json.loads((out / fp.MANIFEST).read_text())
     assert m["algorithm"] == "mappo" and m["scenario"] == "cluster" and m["training_env_steps"] == 64
     assert m["parity"]["samples"] == 10_000 and not m["centralised"]
@@ -228,7 +231,7 @@ def test_end_to_end_train_export_and_flight_parity_on_10000_rollout_observations
     ref_actions = policy.act(obs, mask, deterministic=True)
     hashes = set()
     for sat in range(4):
-        flight = fp.load_bundle(out, sat)
+        flight = fp.load_bundle(out, sat, trust=TRUST)
         actions, logits = flight.run_batch(obs[:, sat], mask[:, sat])
         assert np.max(np.abs(logits - ref[:, sat])) <= 1e-5
         np.testing.assert_array_equal(actions, ref_actions[:, sat])
@@ -243,14 +246,14 @@ def test_end_to_end_train_export_and_flight_parity_on_10000_rollout_observations
     own = Path(shutil.copytree(out, tmp_path / "sat2"))
     for sat in (0, 1, 3):
         (own / f"sat-{sat}.onnx").unlink()
-    assert fp.load_bundle(own, 2).sat_id == 2
+    assert fp.load_bundle(own, 2, trust=TRUST).sat_id == 2
     with pytest.raises(fp.BundleFileMissingError, match="sat-0.onnx"):
-        fp.load_bundle(own, 0)
+        fp.load_bundle(own, 0, trust=TRUST)
     with pytest.raises(fp.BundleFileMissingError):
-        fp.verify_bundle(own)
+        fp.verify_bundle(own, trust=TRUST)
     (own / "sat-1.onnx").write_bytes((out / "sat-2.onnx").read_bytes())
     with pytest.raises(fp.BundleHashError, match="sat-1.onnx"):
-        fp.load_bundle(own, 2)
+        fp.load_bundle(own, 2, trust=TRUST)
 
     res = CliRunner().invoke(app, ["verify-bundle", str(out)])
     assert res.exit_code == 0 and "ok" in res.output, res.output

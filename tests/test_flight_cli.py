@@ -194,10 +194,14 @@ def bundle(tmp_path_factory):
 
 def test_end_to_end_with_a_real_bundle(bundle, key_file, tmp_path):
     from flight.policy import load_bundle
+    from ground.bundle_signing import ground_trust, trusted_key_strings
 
-    reference = load_bundle(bundle, 0)
+    trust = ground_trust()  # the test session's signing key (tests/conftest.py)
+    reference = load_bundle(bundle, 0, trust=trust)
     log = tmp_path / "ev.jsonl"
-    fp = FlightProcess(key_file, "--bundle", str(bundle), "--event-log", str(log))
+    cfg = tmp_path / "flight.toml"
+    cfg.write_text(f"[bundle]\ntrusted_keys = {json.dumps(trusted_key_strings(trust))}\n")
+    fp = FlightProcess(key_file, "--bundle", str(bundle), "--event-log", str(log), "--config", str(cfg))
     rng = np.random.default_rng(5)
     try:
         for seq in range(1, 31):

@@ -16,7 +16,7 @@ def _register_optional() -> None:
 
     for module in ("ground.cli.sim", "ground.cli.train", "ground.cli.export", "ground.cli.sitl",
                    "ground.cli.experiment", "ground.cli.sweep", "ground.cli.deploy", "ground.cli.crosscheck",
-                   "ground.cli.bound"):
+                   "ground.cli.bound", "ground.cli.keys"):
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as exc:

@@ -32,8 +32,10 @@ def export_command(
                                 help="rollout observations per satellite for the torch-vs-onnxruntime check"),
     seed: int = typer.Option(0, "--seed", help="seed of the parity rollouts"),
     force: bool = typer.Option(False, "--force", help="replace an existing bundle in --out"),
+    signing_key: Path = typer.Option(None, "--signing-key", help="Ed25519 private key (.pem, mode 0600) that signs "
+                                     "the manifest (default: the default key, generated on first use)"),
 ) -> None:
-    """Export a trained run to a policy bundle: one ONNX actor per satellite plus manifest.json."""
+    """Export a trained run to a signed policy bundle: one ONNX actor per satellite, manifest.json, manifest.sig."""
     from ground.export import export_run
 
     try:
@@ -41,7 +43,9 @@ def export_command(
         output_dir(out, "--out")
         number(samples, "--parity-samples", ge=1, integer=True)
         number(seed, "--seed", ge=0, integer=True)
-        result = export_run(run, out, which=checkpoint, parity_samples=samples, seed=seed, force=force)
+        input_path(signing_key, "--signing-key")
+        result = export_run(run, out, which=checkpoint, parity_samples=samples, seed=seed, force=force,
+                            signing_key=signing_key)
     except EomarlError as exc:
         _fail(exc)
     m = result.manifest
@@ -59,24 +63,34 @@ def export_command(
                   f"opset {m['onnx']['opset']}")
     for report in result.parity:
         console.print(report.line())
+    key = result.signing_key
+    if key is not None:
+        console.print(f"signed with key {key.key_id} ({key.path}{', generated now' if key.created else ''}); "
+                      f"satellites trust it with flight.toml [bundle] trusted_keys = [\"{key.public_string}\"]")
     console.print(f"wrote {result.out} in {result.wall_s:.1f} s")
 
 
 def verify_command(
     bundle: Path = typer.Argument(..., help="policy bundle directory"),
     sat_id: int = typer.Option(None, "--sat-id", help="check only what this satellite loads (its own file)"),
+    trusted_key: list[str] = typer.Option([], "--trusted-key", help="public key (ed25519:HEX or a .pub file) to "
+                                          "trust, repeatable (default: every .pub in the default key directory)"),
 ) -> None:
-    """Verify a policy bundle exactly as the flight loader does (every file, or one satellite's)."""
+    """Verify a policy bundle exactly as the flight loader does (signature, every file or one satellite's)."""
+    from flight.bundle_trust import TrustStore
     from flight.policy import load_bundle, verify_bundle
+    from ground.bundle_signing import ground_trust, read_public_key
 
     try:
         input_dir(bundle, "BUNDLE")
         number(sat_id, "--sat-id", ge=0, le=255, integer=True)
+        trust = (TrustStore.from_public_keys([read_public_key(k) for k in trusted_key]) if trusted_key
+                 else ground_trust())
         if sat_id is None:
-            manifest = verify_bundle(bundle)
+            manifest = verify_bundle(bundle, trust=trust)
             what = "every file"
         else:
-            manifest = dict(load_bundle(bundle, sat_id).manifest)
+            manifest = dict(load_bundle(bundle, sat_id, trust=trust).manifest)
             what = f"satellite {sat_id}"
     except EomarlError as exc:
         _fail(exc)

@@ -44,8 +44,10 @@ def make_policy(name: str, spec, n: int, seed: int = 0, bundle: Path | None = No
         if bundle is None:
             raise ConfigError("policy 'bundle' needs --bundle DIR")
         from flight.policy import load_bundle
+        from ground.bundle_signing import ground_trust
 
-        actors = [load_bundle(bundle, sat_id=i) for i in range(n)]
+        trust = ground_trust()
+        actors = [load_bundle(bundle, sat_id=i, trust=trust) for i in range(n)]
         if actors[0].spec.hash != spec.hash:
             raise ConfigError(f"bundle {bundle} was trained on observation spec {actors[0].spec.name!r}, "
                               f"the scenario uses {spec.name!r}")

@@ -6,15 +6,22 @@ Layout of ``sat-I.tar.gz`` (one top directory, ``eomarl-flight-sat-I/``)::
     SHA256SUMS                    ``sha256sum -c`` format, every other file of the package
     deploy.json                   what this is: sat id, target, versions, bundle id, key path, wheels
     wheels/*.whl                  eomarl-flight + its dependency wheels for TARGET (cp311, manylinux) + pip
-    bundle/manifest.json          the satellite's policy bundle: the manifest and only its own model
+    bundle/manifest.json          the satellite's policy bundle: the manifest, its signature and only
+    bundle/manifest.sig           its own model
     bundle/sat-I.onnx
-    config/flight.toml            parameter table (flight/config.py)
+    config/flight.toml            parameter table (flight/config.py); [bundle] trusted_keys lists the
+                                  public keys the satellite accepts bundles from
     systemd/eomarl-flight.service unit template (install.sh fills in the paths)
     README.txt
 
-No key is ever packaged: ``deploy.json`` and the unit name the path where the operator
-provisions it (``/etc/eomarl/keys/sat-I.key``); :func:`check_no_key_material` refuses a
-package holding anything that looks like one. The archive is reproducible: sorted entries,
+No secret key is ever packaged: ``deploy.json`` and the unit name the path where the operator
+provisions the link key (``/etc/eomarl/keys/sat-I.key``); :func:`check_no_key_material`
+refuses a package holding anything that looks like one (or a PEM private key).
+
+The bundle's signature is verified twice on the ground: against the ground's trust
+(:func:`ground.bundle_signing.ground_trust` plus ``trusted_keys``) and against the shipped
+flight.toml, which trusts ``trusted_keys`` or, by default, the key that signed the bundle
+(``install.sh`` verifies it a third time on the target). The archive is reproducible: sorted entries,
 fixed owner and modes, every mtime ``SOURCE_DATE_EPOCH`` (default 2020-01-01), gzip mtime 0.
 """
 
@@ -28,9 +35,12 @@ import os
 import shutil
 import tarfile
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from flight.bundle_trust import TrustStore, public_key_string
+from ground.bundle_signing import SigningKeyError
 from ground.deploy import wheelhouse
 from ground.deploy.wheel import build_flight_wheel
 from interfaces.errors import EomarlError
@@ -81,25 +91,29 @@ def check_no_key_material(root: Path) -> None:
         size = p.stat().st_size
         if size == 32 or (64 <= size <= 66 and all(c in b"0123456789abcdefABCDEF\r\n" for c in p.read_bytes())):
             raise PackageError(f"refusing to package {rel}: its content has the shape of a signing key")
+        if b"PRIVATE KEY-----" in p.read_bytes()[:1 << 16]:
+            raise PackageError(f"refusing to package {rel}: it holds a PEM private key")
 
 
-def _copy_bundle(bundle: Path, sat_id: int, dest: Path) -> dict:
-    """Verify the bundle for ``sat_id`` and copy its manifest and this satellite's model only."""
+def _copy_bundle(bundle: Path, sat_id: int, dest: Path, trust: TrustStore) -> dict:
+    """Verify the bundle for ``sat_id`` and copy its manifest, signature and this satellite's model only."""
+    from flight.bundle_trust import SIGNATURE_FILE
     from flight.policy import load_bundle, read_manifest
 
-    policy = load_bundle(bundle, sat_id)  # the full onboard verification, here on the ground first
-    manifest = read_manifest(bundle)
+    policy = load_bundle(bundle, sat_id, trust=trust)  # the full onboard verification, on the ground first
+    manifest = read_manifest(bundle, trust)
     if manifest["centralised"]:
         raise PackageError("a centralised (joint) bundle cannot run on one satellite's computer")
     files = [e["file"] for e in manifest["policies"] if sat_id in e["satellites"]]
     dest.mkdir(parents=True)
-    shutil.copy2(bundle / "manifest.json", dest / "manifest.json")
-    for f in files:
-        shutil.copy2(bundle / f, dest / f)
-    load_bundle(dest, sat_id)  # the copy on its own is a valid bundle
+    for f in ("manifest.json", SIGNATURE_FILE, *files):
+        shutil.copyfile(bundle / f, dest / f)
+    load_bundle(dest, sat_id, trust=trust)  # the copy on its own is a valid bundle
+    signer = json.loads((dest / SIGNATURE_FILE).read_text())
     return {"bundle_id": policy.bundle_id, "algorithm": manifest["algorithm"], "scenario": manifest["scenario"],
-            "model_sha256": policy.model_sha256, "files": ["manifest.json", *files],
-            "manifest_sha256": _sha256(bundle / "manifest.json")}
+            "model_sha256": policy.model_sha256, "files": ["manifest.json", SIGNATURE_FILE, *files],
+            "manifest_sha256": _sha256(bundle / "manifest.json"), "signed_by": signer["key_id"],
+            "signer_public_key": signer["public_key"]}
 
 
 def _write_tar(stage: Path, top: str, out: Path, mtime: int) -> None:
@@ -127,10 +141,17 @@ def _write_tar(stage: Path, top: str, out: Path, mtime: int) -> None:
 
 def build_package(bundle: str | Path, sat_id: int, target: str, out: str | Path, *,
                   wheelhouse_dirs: tuple[Path, ...] = (), offline: bool = False, config: Path | None = None,
-                  connect: str = DEFAULT_CONNECT, pins: dict[str, str] | None = None) -> PackageResult:
-    """Build ``out`` (``sat-I.tar.gz``) for ``target``; see the module docstring."""
+                  connect: str = DEFAULT_CONNECT, pins: dict[str, str] | None = None,
+                  trusted_keys: Sequence[str | Path] = ()) -> PackageResult:
+    """Build ``out`` (``sat-I.tar.gz``) for ``target``; see the module docstring.
+
+    ``trusted_keys`` (``ed25519:<hex>`` strings or .pub files): the keys the shipped flight.toml
+    trusts (default: the bundle's signer); the ground also trusts them when verifying the bundle.
+    """
     from flight.config import load_config
     from flight.link import parse_connection
+    from flight.policy import load_bundle
+    from ground.bundle_signing import ground_trust, read_public_key
 
     bundle, out = Path(bundle), Path(out)
     if target not in wheelhouse.TARGETS:
@@ -143,17 +164,28 @@ def build_package(bundle: str | Path, sat_id: int, target: str, out: str | Path,
     with tempfile.TemporaryDirectory(prefix="eomarl-deploy-") as tmp:
         stage = Path(tmp) / top
         stage.mkdir()
-        bundle_info = _copy_bundle(bundle, sat_id, stage / "bundle")
+        try:
+            onboard = [public_key_string(read_public_key(k)) for k in trusted_keys]
+        except SigningKeyError as exc:
+            raise PackageError(f"--trusted-key: {exc}") from None
+        bundle_info = _copy_bundle(bundle, sat_id, stage / "bundle", ground_trust(onboard))
+        onboard = onboard or [bundle_info["signer_public_key"]]
         flight_wheel = build_flight_wheel(Path(tmp) / "flight-wheel")
         wheels = wheelhouse.gather(target, stage / "wheels", flight_wheel.path, find_links=wheelhouse_dirs,
                                    offline=offline, pins=pins)
         if not any(w.name.startswith("pip-") for w in wheels):
             raise PackageError("no pip wheel in the wheelhouse: the target could not install offline")
-        values = {"SAT_ID": str(sat_id), "TARGET": target, "VERSION": flight_wheel.version, "CONNECT": connect}
+        values = {"SAT_ID": str(sat_id), "TARGET": target, "VERSION": flight_wheel.version, "CONNECT": connect,
+                  "TRUSTED_KEYS": json.dumps(onboard)}
         (stage / "config").mkdir()
         toml_text = config.read_text() if config is not None else _render("flight.toml", values)
         (stage / "config" / "flight.toml").write_text(toml_text)
-        load_config(stage / "config" / "flight.toml")  # a typo fails here, not on orbit
+        shipped = load_config(stage / "config" / "flight.toml")  # a typo fails here, not on orbit
+        try:
+            load_bundle(stage / "bundle", sat_id, trust=shipped.bundle.trust_store())
+        except EomarlError as exc:
+            raise PackageError(f"the shipped flight.toml would refuse this bundle on board ({exc}); list the "
+                               f"signer {bundle_info['signer_public_key']} in its [bundle] trusted_keys") from None
         (stage / "systemd").mkdir()
         (stage / "systemd" / "eomarl-flight.service").write_text(_render("eomarl-flight.service", values))
         (stage / "install.sh").write_text(_render("install.sh", values))

@@ -50,6 +50,7 @@ def record_trace(bundle: Path, sat_id: int, scenario: str = "cluster", seed: int
     """One episode of ``scenario`` decided in-process by ``bundle``; the trace of satellite ``sat_id``."""
     from flight.policy import load_bundle
     from flight.supervisor import Supervisor
+    from ground.bundle_signing import ground_trust
     from ground.sitl.driver import run_episodes
     from interfaces.mavlink import codec
     from interfaces.observation import action_mask, encode
@@ -58,7 +59,8 @@ def record_trace(bundle: Path, sat_id: int, scenario: str = "cluster", seed: int
     cfg = get_scenario(scenario)
     if episode_duration_s is not None:
         cfg = cfg.model_copy(update={"episode_duration_s": float(episode_duration_s)})
-    policies = [load_bundle(bundle, i) for i in range(cfg.num_satellites)]
+    trust = ground_trust()
+    policies = [load_bundle(bundle, i, trust=trust) for i in range(cfg.num_satellites)]
     supervisors = [Supervisor(p.spec) for p in policies]
     steps: list[dict] = []
     epoch = [0]

@@ -23,8 +23,10 @@ def load_policies(bundle: Path | None, rule: str | None, n: int, spec_name: str,
     """One flight policy per satellite: from a bundle, or a built-in rule policy."""
     if bundle is not None:
         from flight.policy import load_bundle
+        from ground.bundle_signing import ground_trust
 
-        return [load_bundle(bundle, i) for i in range(n)]
+        trust = ground_trust()
+        return [load_bundle(bundle, i, trust=trust) for i in range(n)]
     return [rule_policy(rule or "greedy", sat_id=i, spec_name=spec_name, k=k) for i in range(n)]
 
 

@@ -91,6 +91,16 @@ class SitlResult:
     """Real time: settings, lag of the harness and the kills (see :func:`_realtime_summary`)."""
 
 
+def _trusting_config(run_dir: Path) -> Path:
+    """A flight.toml whose [bundle] trusted_keys are the ground's (ground.bundle_signing.ground_trust)."""
+    from ground.bundle_signing import ground_trust, trusted_key_strings
+
+    path = run_dir / "flight.toml"
+    keys = ", ".join(f'"{k}"' for k in trusted_key_strings(ground_trust()))
+    path.write_text(f"# written by eomarl sitl: the ground's trusted bundle keys\n[bundle]\ntrusted_keys = [{keys}]\n")
+    return path
+
+
 def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOptions) -> SitlResult:
     """Run the whole mission; see the module docstring."""
     cfg = get_scenario(scenario)
@@ -104,8 +114,8 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
     run_dir = out / "sitl"
     for sub in ("keys", "state", "logs"):
         (run_dir / sub).mkdir(parents=True, exist_ok=True)
-    policy_args = (["--bundle", str(options.bundle)] if options.bundle is not None
-                   else ["--rule-policy", options.rule_policy, "--spec", cfg.observation])
+    policy_args = (["--bundle", str(options.bundle), "--config", str(_trusting_config(run_dir))]
+                   if options.bundle is not None else ["--rule-policy", options.rule_policy, "--spec", cfg.observation])
     procs: list[FlightProcess] = []
     peers: list[FaultyPeer] = []
     group = ProcessGroup()

@@ -121,11 +121,22 @@ else
     cp deploy.json "$REL/deploy.json"
     chmod -R a-w "$REL/bundle"
 fi
-"$REL/venv/bin/python" - "$REL/bundle" "$SAT_ID" <<'PYEOF' || die "policy bundle refused; nothing switched"
+# the signature is checked against the flight.toml the service will use: the installed one if
+# there is one (it is kept on update), else this package's
+TRUST_TOML=config/flight.toml
+[ -f "$E/flight.toml" ] && TRUST_TOML=$E/flight.toml
+"$REL/venv/bin/python" - "$REL/bundle" "$SAT_ID" "$TRUST_TOML" <<'PYEOF' || die "policy bundle refused (signature, key or files; see above); nothing switched"
 import sys
+from flight.config import load_config
 from flight.policy import load_bundle
-p = load_bundle(sys.argv[1], int(sys.argv[2]))
-print(f"install.sh: bundle verified: sat {p.sat_id}, {p.manifest['algorithm']}, model sha256 {p.model_sha256[:12]}")
+from interfaces.errors import EomarlError
+try:
+    p = load_bundle(sys.argv[1], int(sys.argv[2]), trust=load_config(sys.argv[3]).bundle.trust_store())
+except EomarlError as exc:
+    print(f"install.sh: {exc} (trusted keys from {sys.argv[3]} [bundle])", file=sys.stderr)
+    sys.exit(1)
+print(f"install.sh: bundle verified: sat {p.sat_id}, {p.manifest['algorithm']}, model sha256 {p.model_sha256[:12]}, "
+      f"signed by a key trusted in {sys.argv[3]}")
 PYEOF
 "$REL/venv/bin/eomarl-flight" --help >/dev/null || die "eomarl-flight does not start"
 touch "$REL/.complete"
