@@ -47,7 +47,10 @@ def _rss_kib(pid: int, field: str = "VmHWM") -> int | None:
 
 def _start_flight(tmp: Path, key_file: Path, policy_args: list[str], window: int) -> tuple[subprocess.Popen, tuple]:
     cfg = tmp / "flight.toml"
-    cfg.write_text(f"[housekeeping]\nlatency_window = {window}\n[events]\nbus_min_severity = \"WARNING\"\n")
+    from ground.bundle_signing import ground_trust, trusted_key_strings  # the bundle's exporter signed it
+
+    cfg.write_text(f"[housekeeping]\nlatency_window = {window}\n[events]\nbus_min_severity = \"WARNING\"\n"
+                   f"[bundle]\ntrusted_keys = {json.dumps(trusted_key_strings(ground_trust()))}\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     proc = subprocess.Popen(
         [sys.executable, "-m", "flight", *policy_args, "--sat-id", "0", "--connect", "udpin:127.0.0.1:0",

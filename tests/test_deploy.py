@@ -39,7 +39,7 @@ def test_flight_wheel_holds_only_flight_and_interfaces(tmp_path):
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
     meta = zipfile.ZipFile(w.path).read(f"eomarl_flight-{w.version}.dist-info/METADATA").decode()
     assert [line.split(": ")[1] for line in meta.splitlines() if line.startswith("Requires-Dist")] == list(REQUIRES)
-    assert {r.split(">")[0] for r in REQUIRES} == {"numpy", "onnxruntime", "pymavlink"}
+    assert {r.split(">")[0] for r in REQUIRES} == {"numpy", "onnxruntime", "pymavlink", "cryptography"}
     ep = zipfile.ZipFile(w.path).read(f"eomarl_flight-{w.version}.dist-info/entry_points.txt").decode()
     assert "eomarl-flight = flight.__main__:main" in ep
     # reproducible: a second build is byte-identical
@@ -113,9 +113,9 @@ def test_tarball_layout_sums_and_no_key(package, wheelhouse, tmp_path):
     listed = [line.split("  ", 1)[1] for line in (d / "SHA256SUMS").read_text().splitlines()]
     assert sorted(listed) == [f for f in files if f != "SHA256SUMS"]
     assert subprocess.run(["sha256sum", "-c", "--quiet", "SHA256SUMS"], cwd=d).returncode == 0
-    assert sorted(p.name for p in (d / "bundle").iterdir()) == ["manifest.json", f"sat-{SAT}.onnx"]
+    assert sorted(p.name for p in (d / "bundle").iterdir()) == ["manifest.json", "manifest.sig", f"sat-{SAT}.onnx"]
     wheels = {p.name.split("-")[0] for p in (d / "wheels").iterdir()}
-    assert {"eomarl_flight", "numpy", "onnxruntime", "pymavlink", "pip"} <= wheels
+    assert {"eomarl_flight", "numpy", "onnxruntime", "pymavlink", "cryptography", "pip"} <= wheels
     assert not wheels & {"torch", "gymnasium", "pettingzoo", "pydantic", "eomarl"}
     assert all(("x86_64" in n or "none-any" in n) for n in os.listdir(d / "wheels"))
     deploy = json.loads((d / "deploy.json").read_text())

@@ -7,7 +7,8 @@ timestamps, fixed permissions) and needs no build backend or network::
 
     python -m ground.deploy.wheel --out dist/        # make flight-wheel
 
-It declares ``Requires-Dist`` numpy, onnxruntime, pymavlink and the console script
+It declares ``Requires-Dist`` numpy, onnxruntime, pymavlink, cryptography (Ed25519 bundle
+signatures) and the console script
 ``eomarl-flight = flight.__main__:main``. It carries the MAVLink dialect XML
 (``interfaces/mavlink/*.xml``) and the generated bindings (``interfaces/mavlink/generated``).
 Never install it beside the full ``eomarl`` distribution: both provide ``flight`` and ``interfaces``.
@@ -29,7 +30,7 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 DIST_NAME = "eomarl-flight"
 PACKAGES = ("flight", "interfaces")
 DATA_SUFFIXES = (".py", ".xml")
-REQUIRES = ("numpy>=1.26", "onnxruntime>=1.18", "pymavlink>=2.4.40")
+REQUIRES = ("numpy>=1.26", "onnxruntime>=1.18", "pymavlink>=2.4.40", "cryptography>=42")
 REQUIRES_PYTHON = ">=3.11"
 ENTRY_POINTS = {"eomarl-flight": "flight.__main__:main"}
 ZIP_TIME = (2020, 1, 1, 0, 0, 0)

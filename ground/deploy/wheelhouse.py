@@ -29,7 +29,7 @@ PLATFORMS = {
                 "manylinux2014_aarch64"),
 }
 TARGETS = tuple(PLATFORMS)
-PINNED = ("numpy", "onnxruntime", "pymavlink", "pip")
+PINNED = ("numpy", "onnxruntime", "pymavlink", "cryptography", "pip")
 
 
 class WheelhouseError(EomarlError, RuntimeError):
