@@ -91,12 +91,16 @@ class SitlResult:
     """Real time: settings, lag of the harness and the kills (see :func:`_realtime_summary`)."""
 
 
-def _trusting_config(run_dir: Path) -> Path:
-    """A flight.toml whose [bundle] trusted_keys are the ground's (ground.bundle_signing.ground_trust)."""
+def _trusting_config(run_dir: Path, bundle: Path) -> Path:
+    """A flight.toml whose [bundle] trusted_keys are the ground's (ground.bundle_signing.ground_trust);
+    the bundle's signature is checked against them first (a one-line error, not four failed starts)."""
+    from flight.policy import read_manifest
     from ground.bundle_signing import ground_trust, trusted_key_strings
 
+    trust = ground_trust()
+    read_manifest(bundle, trust)
     path = run_dir / "flight.toml"
-    keys = ", ".join(f'"{k}"' for k in trusted_key_strings(ground_trust()))
+    keys = ", ".join(f'"{k}"' for k in trusted_key_strings(trust))
     path.write_text(f"# written by eomarl sitl: the ground's trusted bundle keys\n[bundle]\ntrusted_keys = [{keys}]\n")
     return path
 
@@ -114,7 +118,7 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
     run_dir = out / "sitl"
     for sub in ("keys", "state", "logs"):
         (run_dir / sub).mkdir(parents=True, exist_ok=True)
-    policy_args = (["--bundle", str(options.bundle), "--config", str(_trusting_config(run_dir))]
+    policy_args = (["--bundle", str(options.bundle), "--config", str(_trusting_config(run_dir, options.bundle))]
                    if options.bundle is not None else ["--rule-policy", options.rule_policy, "--spec", cfg.observation])
     procs: list[FlightProcess] = []
     peers: list[FaultyPeer] = []
