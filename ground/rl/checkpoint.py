@@ -53,6 +53,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from ground.rl import state_tree
 from interfaces.errors import EomarlError
 from interfaces.observation import global_state
 
@@ -170,6 +171,25 @@ def read_run_config(run_dir: str | Path) -> dict:
         raise CheckpointError(f"{run_dir} is not a run directory: {CONFIG_FILE} not found") from None
     except json.JSONDecodeError as exc:
         raise CheckpointError(f"{path} is not valid JSON: {exc}") from None
+
+
+SIM_STATE_REBUILT = ("config", "spec")
+"""Simulator attributes rebuilt from the run config on resume rather than stored (the checkpoint's
+metadata pins the scenario and observation spec hash they must match)."""
+
+
+def pack_env(env: Any) -> dict:
+    """The simulator's state as plain data for ``train.env`` (:func:`ground.rl.state_tree.capture`)."""
+    return state_tree.capture(env, skip=SIM_STATE_REBUILT)
+
+
+def restore_env(env: Any, state: Any, where: Path | str) -> None:
+    """Write ``train.env`` into a simulator built from the run's config; CheckpointError if it does not fit."""
+    try:
+        state_tree.restore(env, state)
+    except state_tree.StateTreeError as exc:
+        raise CheckpointError(f"checkpoint in {where} holds a simulator state that does not match the run: "
+                              f"{exc}") from None
 
 
 # ------------------------------------------------------------------------ policy

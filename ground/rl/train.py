@@ -26,7 +26,7 @@ from pydantic import BaseModel, ConfigDict
 
 from ground.rl import checkpoint as ckpt
 from ground.rl import ppo_core as core
-from ground.rl import provenance, state_tree, trackers
+from ground.rl import provenance, trackers
 from ground.rl.algos import EnvDims, OnPolicyAlgorithm, build
 from ground.rl.config import TrainConfig, resolve, validate
 from ground.rl.device import resolve_device
@@ -38,9 +38,6 @@ from sim import ScenarioConfig, VectorConstellation, get_scenario, validate_conf
 from sim.config import GB_TO_BITS, ConfigError
 
 RECENT_EPISODES = 32
-ENV_STATE_REBUILT = ("config", "spec")
-"""Simulator attributes rebuilt from the run config on resume rather than stored (the checkpoint's
-metadata pins the scenario and observation spec hash they must match)."""
 """Episodes in the rolling window behind ``ep_return_recent`` and ``best.pt``."""
 BEST_MIN_EPISODES = 8
 
@@ -356,7 +353,7 @@ class Trainer:
             out["train"] = {
                 "optimizers": [learner.optimizer.state_dict() for learner in self.algo.learners()],
                 "generator": self.generator.get_state(),
-                "env": state_tree.capture(self.env, skip=ENV_STATE_REBUILT),
+                "env": ckpt.pack_env(self.env),
                 "obs": torch.from_numpy(self.obs.copy()),
                 "mask": torch.from_numpy(self.mask.copy()),
                 "update": self.update,
@@ -402,7 +399,7 @@ class Trainer:
             for learner, opt_state in zip(learners, train["optimizers"], strict=True):
                 learner.optimizer.load_state_dict(opt_state)
             self.generator.set_state(train["generator"])
-            state_tree.restore(self.env, train["env"])
+            ckpt.restore_env(self.env, train["env"], path)
             self.obs, self.mask = train["obs"].numpy().copy(), train["mask"].numpy().copy()
             self.update, self.env_steps = int(train["update"]), int(train["env_steps"])
             self.episodes, self.wall_s = int(train["episodes"]), float(train["wall_s"])
@@ -412,13 +409,8 @@ class Trainer:
                 self.sat_stats.restore(train["sat_running"].numpy())
         except ckpt.CheckpointError:
             raise
-        except state_tree.StateTreeError as exc:
-            raise ckpt.CheckpointError(f"checkpoint in {path} holds a simulator state that does not match the run: "
-                                       f"{exc}") from None
         except Exception as exc:
             raise ckpt.CheckpointError(f"checkpoint in {path} is inconsistent: {type(exc).__name__}: {exc}") from None
-        if self.env.num_envs != self.cfg.num_envs:
-            raise ckpt.CheckpointError(f"checkpoint in {path} holds a simulator state that does not match the run")
 
 
 def _short(value) -> str:
