@@ -21,10 +21,16 @@ def test_run_dir_that_died_before_its_first_checkpoint_restarts(tmp_path):
     trial.run_dir.mkdir(parents=True)
     (trial.run_dir / "metrics.csv").write_text("update,env_steps\n1,128\n")  # torn leftovers, no last.pt
     (trial.run_dir / ".lock").write_text("999999999")  # stale lock of a dead process
-    reports = []
-    assert run_trial(trial.as_json(), report=reports.append) == "done"
+    reports, summary_seen = [], []
+
+    def report(metrics):
+        reports.append(metrics)
+        summary_seen.append((trial.run_dir / "summary.json").exists())
+
+    assert run_trial(trial.as_json(), report=report) == "done"
     assert _updates(trial.run_dir) == [(1, 128), (2, 256)]
     assert [r["env_steps"] for r in reports] == [128, 256] and "ep_return_recent" in reports[0]
+    assert summary_seen == [False, True]  # the final result comes once the run is finished on disk
     assert not (trial.run_dir / ".lock").exists()
     reports.clear()  # a finished trial is not trained again: its final metrics are reported once
     stamp = os.stat(trial.run_dir / "summary.json").st_mtime_ns

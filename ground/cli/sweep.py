@@ -134,6 +134,10 @@ def _print_report(sweep_dir: Path) -> None:
 
     report = write_report(sweep_dir, log=lambda m: console.print(m))
     console.print(report_table(report))
+    stopped = [n for n, s in report.states.items() if s == "stopped"]
+    if stopped:
+        console.print(f"{len(stopped)} trials were stopped early by the scheduler; their numbers cover the env steps "
+                      f"they trained (runs.csv: status partial)")
     failed = [n for n, s in report.states.items() if s == "failed"]
     if failed:
         console.print(f"[red]{len(failed)} failed trials left out[/]: {', '.join(failed)}")

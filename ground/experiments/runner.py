@@ -195,7 +195,7 @@ def _scheduler(sweep: Sweep, trials: list[Trial]):
     grace = max(1, sweep.grace_env_steps)
     if sweep.scheduler == "asha":
         return ASHAScheduler(time_attr="env_steps", max_t=max(longest, grace), grace_period=grace,
-                             reduction_factor=sweep.reduction_factor)
+                             reduction_factor=sweep.reduction_factor, stop_last_trials=False)
     return MedianStoppingRule(time_attr="env_steps", grace_period=grace, min_samples_required=3)
 
 

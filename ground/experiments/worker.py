@@ -9,7 +9,10 @@ trial (:class:`ground.experiments.sweepfile.Trial` as JSON) it
    partial files of a run that died before its first checkpoint are removed first), and
    reports each update's metrics to Tune (the early-stopping schedulers rank by them);
 3. for a study that evaluates actions (coordination), plays the final policy and counts
-   every satellite's actions (``eval_actions.json``, see :func:`action_frequencies`).
+   every satellite's actions (``eval_actions.json``, see :func:`action_frequencies`);
+4. reports the final metrics (from ``summary.json``) last: a scheduler that stops a trial on
+   its final result (ASHA at its largest rung) stops a finished trial, never one that has
+   not written its summary or evaluation yet.
 
 A finished run (``summary.json``) is not trained again: its final metrics are reported once.
 """
@@ -97,7 +100,8 @@ def _metrics(row: dict) -> dict:
 
 def train_run(run_dir: Path, run_config: dict, report: Callable[[dict], None] | None = None,
               max_updates: int | None = None) -> bool:
-    """Train (or resume) the run to its budget, calling ``report(metrics)`` every update; True when finished."""
+    """Train (or resume) the run to its budget, calling ``report(metrics)`` after every update but the
+    last (see :func:`run_trial`); True when finished."""
     from ground.rl.train import RunConfig, Trainer, load_trainer, write_run_config
 
     if (run_dir / ckpt.SUMMARY_FILE).exists():
@@ -116,7 +120,10 @@ def train_run(run_dir: Path, run_config: dict, report: Callable[[dict], None] | 
         write_run_config(run_dir, run)  # the config plus provenance (git commit, libraries, machine)
         print(f"starting {run_dir}: {run.algo} on {run.scenario}, seed {run.seed}, "
               f"{run.train.total_env_steps} env steps", flush=True)
-    on_update = (lambda row: report(_metrics(row))) if report is not None else None
+    def on_update(row: dict) -> None:
+        if report is not None and not trainer.done:  # the last update is reported once summary.json exists
+            report(_metrics(row))
+
     result = trainer.fit(max_updates, on_update=on_update)
     print(f"trained to update {result.updates} ({result.env_steps} env steps, {result.wall_s:.1f} s), "
           f"recent return {result.recent_return:.2f}", flush=True)
@@ -136,16 +143,15 @@ def run_trial(trial: dict, report: Callable[[dict], None] | None = None) -> str:
     try:
         if not (run_dir / CODE_FILE).exists():
             write_json_atomic(run_dir / CODE_FILE, code_version())
-        already = (run_dir / ckpt.SUMMARY_FILE).exists()
         if not train_run(run_dir, trial["run_config"], report):
             return run_status(run_dir, trial.get("evaluate") is not None)
-        if already and report is not None:
-            report(final_metrics(run_dir))
         ev = trial.get("evaluate")
         if ev and not (run_dir / EVAL_FILE).exists():
             result = action_frequencies(run_dir, int(ev["episodes"]), int(ev["seed"]))
             write_json_atomic(run_dir / EVAL_FILE, result)
             print(f"wrote {run_dir / EVAL_FILE}", flush=True)
+        if report is not None:  # only now: a scheduler that stops the trial on it finds it finished
+            report(final_metrics(run_dir))
         return run_status(run_dir, ev is not None)
     finally:
         release_lock(run_dir)
