@@ -273,3 +273,26 @@ def test_deploy_package_verifies_the_signature_before_anything_else(bundle, tmp_
     shutil.copyfile(attacker.path, stage / "signer.pem")
     with pytest.raises(PackageError, match="PEM private key"):
         check_no_key_material(stage)
+
+
+def test_cli_export_signs_with_signing_key(tmp_path, attacker):
+    from ground.rl.config import parse_override
+    from ground.rl.train import train
+
+    scenario = tmp_path / "tiny.toml"
+    scenario.write_text('name = "tiny"\nnum_targets = 100\nepisode_duration_s = 1200.0\n'
+                        '[constellation]\nkind = "cluster"\nnum_satellites = 2\n')
+    sets = ["num_envs=4", "rollout_steps=8", "hidden=[8,8]", "ppo_epochs=1", "num_minibatches=1"]
+    run = tmp_path / "run"
+    train("ippo", scenario, steps=32, seed=1, overrides=dict(parse_override(s) for s in sets), out=run,
+          tensorboard=False)
+    out = tmp_path / "bundle"
+    res = CliRunner().invoke(app, ["export", str(run), "--out", str(out), "--parity-samples", "40",
+                                   "--signing-key", str(attacker.path)])
+    assert res.exit_code == 0, res.output
+    assert f"signed with key {attacker.key_id}" in res.output and attacker.public_string in res.output
+    assert json.loads((out / SIGNATURE_FILE).read_text())["key_id"] == attacker.key_id
+    bad = CliRunner().invoke(app, ["export", str(run), "--out", str(tmp_path / "b2"), "--signing-key",
+                                   str(tmp_path / "missing.pem")])
+    assert bad.exit_code == 2 and "missing.pem" in bad.output and "Traceback" not in bad.output
+    assert not (tmp_path / "b2").exists()
