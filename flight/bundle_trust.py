@@ -172,7 +172,8 @@ def verify_manifest_signature(manifest_bytes: bytes, signature_bytes: bytes | No
         raise RevokedKeyError(f"policy bundle {bundle} is signed by key {kid}, which is revoked")
     if not trust.key_ids:
         raise UntrustedKeyError(f"policy bundle {bundle} is signed by key {kid}, but no bundle keys are trusted "
-                                "(list them in flight.toml [bundle] trusted_keys)")
+                                "(on board: flight.toml [bundle] trusted_keys; on the ground: the .pub files of "
+                                "the key directory, or --trusted-key)")
     public = trust.keys.get(kid)
     if public is None or public.hex() != doc["public_key"][len(KEY_PREFIX):]:
         raise UntrustedKeyError(f"policy bundle {bundle} is signed by key {kid}, which is not trusted "
