@@ -100,8 +100,8 @@ def physics_command(
 def transfer_command(
     scenario: str = typer.Option("single", "--scenario", help="preset name"),
     episodes: int = typer.Option(3, min=1, help="episodes per policy (BSK-RL runs ~10-40 decisions/s)"),
-    policy: list[str] = typer.Option(None, "--policy", help="random | greedy (repeatable; default both, "
-                                     "plus the bundle when --bundle is given)"),
+    policy: list[str] = typer.Option(None, "--policy", help="random | greedy | spread | resource-greedy (repeatable; "
+                                     "default random and greedy, plus the bundle when --bundle is given)"),
     bundle: Path = typer.Option(None, "--bundle", help="policy bundle directory (eomarl export)"),
     seed: int = typer.Option(0, help="first episode seed"),
     out: Path = typer.Option(Path("results/crosscheck"), help="output folder (transfer.json is merged)"),
@@ -127,7 +127,8 @@ def transfer_command(
 def table_command(
     scenario: list[str] = typer.Option(None, "--scenario", help="preset name (repeatable; default: every paper "
                                        "scenario)"),
-    policy: list[str] = typer.Option(None, "--policy", help="random | greedy (repeatable; default both)"),
+    policy: list[str] = typer.Option(None, "--policy", help="rules (random | greedy | spread | resource-greedy; "
+                                     "repeatable; default random and greedy)"),
     episodes: int = typer.Option(5, min=1, help="episodes per row"),
     seed: int = typer.Option(0, help="first episode seed"),
     refresh_ours: bool = typer.Option(False, "--refresh-ours",

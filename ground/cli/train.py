@@ -129,7 +129,12 @@ def summary_table(result):
 @_friendly
 def eval_command(
     run: Path = typer.Argument(None, help="run directory (or a .pt checkpoint)"),
-    policy: str = typer.Option(None, "--policy", help="baseline instead of a run: random | greedy"),
+    policy: str = typer.Option(
+        None, "--baseline", "--policy",
+        help="instead of a run: random | greedy | spread | resource-greedy | bundle:PATH | checkpoint:RUN"),
+    baselines: bool = typer.Option(False, "--baselines", help="also play every rule baseline on the same episodes"),
+    supervisor: bool = typer.Option(False, "--supervisor", help="pass every action through the flight supervisor"),
+    flight_config: Path = typer.Option(None, "--flight-config", help="flight.toml whose [supervisor] to apply"),
     scenario: str = typer.Option(None, "--scenario", help="scenario (default: the run's own)"),
     episodes: int = typer.Option(32, "--episodes"),
     seed: int = typer.Option(0, "--seed"),
@@ -142,26 +147,33 @@ def eval_command(
     address: str = typer.Option(None, "--address", help="with --ray: join this Ray cluster (auto | HOST:PORT)"),
     chunk_episodes: int = typer.Option(50, "--chunk-episodes", help="with --ray: episodes per Ray task (>= 1)"),
 ) -> None:
-    """Evaluate a run or a baseline: table of mean ± std per episode, and a JSON file."""
+    """Evaluate a run, a bundle or a baseline (optionally beside every baseline): table of mean ± std, JSON file."""
+    from flight.config import load_config
+    from ground.policies import parse_policy
     from ground.rl.evaluate import BASELINES, evaluate, results_table, write_json
     from sim.config import ConfigError
 
     input_path(run, "RUN")
+    input_file(flight_config, "--flight-config")
     number(episodes, "--episodes", ge=1, integer=True)
     number(seed, "--seed", ge=0, integer=True)
     number(num_envs, "--num-envs", ge=1, integer=True)
     number(chunk_episodes, "--chunk-episodes", ge=1, integer=True)
     output_file(json_out, "--json")
     if (run is None) == (policy is None):
-        raise ConfigError("eval needs exactly one of RUN or --policy random|greedy")
-    if policy is not None and policy not in BASELINES:
-        raise ConfigError(f"--policy must be one of {', '.join(BASELINES)}, got {policy!r}")
+        raise ConfigError(f"eval needs exactly one of RUN or --baseline {'|'.join(BASELINES)}|bundle:PATH")
+    if policy is not None:
+        parse_policy(policy)  # a clear error for an unknown name
     if policy is not None and scenario is None:
-        raise ConfigError("--policy needs --scenario")
+        raise ConfigError("--baseline needs --scenario")
     if address is not None and not on_ray:
         raise ConfigError("--address needs --ray")
     if on_ray and bound is not None:
         raise ConfigError("--bound needs the single-process evaluation (its episodes come from one seed); drop --ray")
+    sup = load_config(flight_config).supervisor if (supervisor or flight_config is not None) else None
+    if on_ray and (sup is not None or baselines):
+        raise ConfigError("--supervisor and --baselines run in one process; drop --ray")
+    kwargs = {"episodes": episodes, "seed": seed, "num_envs": num_envs, "supervisor": sup}
     if on_ray:
         from ground.experiments.ray_eval import evaluate_on_ray
 
@@ -169,21 +181,20 @@ def eval_command(
                                  deterministic=not stochastic, which=checkpoint, chunk_episodes=chunk_episodes,
                                  address=address, progress=_chunk_progress)
     else:
-        result = evaluate(
-            policy or run,
-            scenario,
-            episodes=episodes,
-            seed=seed,
-            num_envs=num_envs,
-            deterministic=not stochastic,
-            which=checkpoint,
-        )
+        result = evaluate(policy or run, scenario, deterministic=not stochastic, which=checkpoint, **kwargs)
+    if baselines and scenario is None:  # the run's own scenario
+        from ground.rl.checkpoint import load_policy
+        from sim import validate_config
+
+        scenario = validate_config(load_policy(run, checkpoint).scenario_config)
+    others = [evaluate(name, scenario, **kwargs) for name in BASELINES if baselines and name != policy]
     if json_out is None:
         tag = f"{result['scenario']}-seed{seed}-e{episodes}" + (f"-ray{chunk_episodes}" if on_ray else "")
+        stem = (policy or Path(run).stem).replace(":", "-").replace("/", "-")
         json_out = (
             (Path(run) / f"eval-{checkpoint}-{tag}.json")
             if run is not None and Path(run).is_dir()
-            else Path("runs") / "eval" / f"{policy or Path(run).stem}-{tag}.json"
+            else Path("runs") / "eval" / f"{stem}-{tag}.json"
         )
     if bound is not None:
         from ground.planning.bound import load_bounds, percent_of_bound
@@ -193,7 +204,9 @@ def eval_command(
         bounds = load_bounds(bound, result["scenario"], episodes, seed)
         result["bound"] = bounds
         result["percent_of_bound"] = percent_of_bound(result["per_episode"]["return"], bounds)
-    console.print(results_table([result], title=f"{episodes} episodes, seed {seed}"))
+    if others:
+        result = {**result, "baselines": others}
+    console.print(results_table([result, *others], title=f"{episodes} episodes, seed {seed}"))
     if bound is not None:
         console.print(f"{result['policy']}: {result['percent_of_bound']:.1f} % of the bound "
                       f"(mean bound {sum(result['bound']) / episodes:.2f})")

@@ -7,7 +7,7 @@ reset into that very episode. In BSK-RL every satellite's observation is built b
 so a policy sees the same kind of input in both simulators; its action index is passed to
 BSK-RL unchanged (``act.Image(K)``, ``Downlink``, ``Desat``, ``Charge`` in our order).
 
-Policies: ``random`` and ``greedy`` (:mod:`interfaces.baselines`) and policy bundles
+Policies: the rules of :mod:`interfaces.baselines` and policy bundles
 (``flight.policy.load_bundle``, one per-satellite actor each). Statistics per episode:
 return (team reward, failure penalties included), unique captures, failed satellites and
 decisions. Both episodes end at the first failure (``team_terminates_on_failure``) or the
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from interfaces.baselines import greedy_actions, random_actions
+from interfaces.baselines import rule_policy
 from interfaces.observation import action_mask, encode, get_spec
 from sim.config import ConfigError
 from sim.scenarios import get_scenario
@@ -34,30 +34,20 @@ STAT_KEYS = ("return", "unique_captures", "failures", "steps")
 
 
 def make_policy(name: str, spec, n: int, seed: int = 0, bundle: Path | None = None) -> PolicyFn:
-    """``random`` | ``greedy`` | ``bundle`` (needs ``bundle``: a policy-bundle directory)."""
-    if name == "random":
-        rng = np.random.default_rng(seed)
-        return lambda obs, mask: random_actions(mask, rng)
-    if name == "greedy":
-        return lambda obs, mask: greedy_actions(obs, mask, spec)
+    """A rule (``random`` | ``greedy`` | ``spread`` | ``resource-greedy``) or ``bundle`` (needs
+    ``bundle``: a policy-bundle directory), built by the one policy factory of :mod:`ground.policies`."""
+    from ground.policies import bundle_policy, parse_policy
+
     if name == "bundle":
         if bundle is None:
             raise ConfigError("policy 'bundle' needs --bundle DIR")
-        from flight.policy import load_bundle
-        from ground.bundle_signing import ground_trust
-
-        trust = ground_trust()
-        actors = [load_bundle(bundle, sat_id=i, trust=trust) for i in range(n)]
-        if actors[0].spec.hash != spec.hash:
-            raise ConfigError(f"bundle {bundle} was trained on observation spec {actors[0].spec.name!r}, "
-                              f"the scenario uses {spec.name!r}")
-
-        def act(obs, mask):
-            return np.array([int(actors[i].decide(np.asarray(obs[i], np.float32), np.asarray(mask[i], bool))[0])
-                             for i in range(n)], dtype=np.int64)
-
-        return act
-    raise ConfigError(f"unknown policy {name!r}; use random, greedy or bundle")
+        return bundle_policy(Path(bundle), spec, n)
+    kind, value = parse_policy(name)
+    if kind == "rule":
+        return rule_policy(value, spec, seed=seed)
+    if kind == "bundle":
+        return bundle_policy(Path(value), spec, n)
+    raise ConfigError(f"policy {name!r}: the cross-check plays rules and bundles (export a checkpoint first)")
 
 
 def run_ours(env, policy: PolicyFn) -> dict[str, float]:

@@ -1,0 +1,153 @@
+"""The one policy factory: every ground path that plays episodes builds its policy here.
+
+A policy is named by a string:
+
+====================  ======================================================================
+name                  policy
+====================  ======================================================================
+``random``            uniform over the valid actions (:mod:`interfaces.baselines`)
+``greedy``            the greedy rule
+``spread``            the spread rule (satellite k takes the k-th best target of its list)
+``resource-greedy``   the resource-aware greedy rule
+``bundle:PATH``       a policy bundle (``eomarl export``), one onboard actor per satellite,
+                      run with onnxruntime exactly as on board
+``checkpoint:RUN``    a training run directory or ``.pt`` file (torch, ``which`` = last|best)
+====================  ======================================================================
+
+:func:`policy_factory` turns a name into ``(label, factory)``, ``factory(env) -> PolicyFn`` as
+:func:`sim.rollout.run_episodes` wants. With ``supervisor`` set, every proposed action passes
+the flight :class:`flight.supervisor.Supervisor` first, through the decision step the flight
+runtime uses (raw telemetry -> ``encode`` / ``action_mask`` -> policy -> ``Supervisor.review``),
+one satellite at a time, so an in-process evaluation commands what the satellites would.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from flight.config import SupervisorConfig
+from interfaces.baselines import RULE_NAMES, rule_policy
+from interfaces.observation import ObservationSpec
+from interfaces.telemetry import SatelliteTelemetry
+from sim.config import ConfigError
+from sim.core import VectorConstellation
+from sim.rollout import PolicyFactory, PolicyFn
+
+POLICY_HELP = "random | greedy | spread | resource-greedy | bundle:PATH | checkpoint:RUN"
+
+
+def parse_policy(name: str) -> tuple[str, str]:
+    """``(kind, value)`` of a policy name: ("rule", rule) | ("bundle", path) | ("checkpoint", run)."""
+    text = str(name).strip()
+    if text in RULE_NAMES:
+        return "rule", text
+    kind, sep, value = text.partition(":")
+    if sep and kind in ("bundle", "checkpoint") and value:
+        return kind, value
+    raise ConfigError(f"unknown policy {name!r}; use {POLICY_HELP}")
+
+
+def bundle_policy(path: Path, spec: ObservationSpec, n: int) -> PolicyFn:
+    """The onboard actors of bundle ``path`` for satellites 0..n-1 as one ``(obs, mask) -> actions``.
+
+    Observations (..., n, obs_dim); each satellite's actor decides alone, as on board.
+    """
+    from flight.policy import load_bundle
+    from ground.bundle_signing import ground_trust
+
+    trust = ground_trust()
+    actors = [load_bundle(path, sat_id=i, trust=trust) for i in range(n)]
+    if actors[0].spec.hash != spec.hash:
+        raise ConfigError(f"bundle {path} was trained on observation spec {actors[0].spec.name!r}, "
+                          f"the scenario uses {spec.name!r}")
+
+    def act(obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        obs32, mask_b = np.asarray(obs, np.float32), np.asarray(mask, bool)
+        out = np.empty(obs32.shape[:-1], dtype=np.int64)
+        for index in np.ndindex(*out.shape):
+            out[index] = int(actors[index[-1]].decide(obs32[index], mask_b[index])[0])
+        return out
+
+    return act
+
+
+def _checkpoint_factory(policy, seed: int, deterministic: bool) -> PolicyFactory:
+    import torch
+
+    def build(env: VectorConstellation) -> PolicyFn:
+        policy.check_compatible(env.spec.hash, env.n)
+        gen = torch.Generator().manual_seed(seed)
+        return lambda obs, mask: policy.act(obs, mask, deterministic, gen)
+
+    return build
+
+
+def policy_factory(policy, *, seed: int = 0, deterministic: bool = True, which: str = "last",
+                   supervisor: SupervisorConfig | None = None) -> tuple[str, PolicyFactory]:
+    """``(label, factory)`` for a policy name (module docstring), a LoadedPolicy or a function.
+
+    Args:
+        policy: a name, a :class:`ground.rl.checkpoint.LoadedPolicy`, or ``(obs, mask) -> actions``.
+        seed: seeds ``random`` and the sampling of a stochastic checkpoint.
+        deterministic: a checkpoint takes its argmax action (else samples).
+        which: the checkpoint of a run directory (last | best).
+        supervisor: apply the flight supervisor with this config (None: no supervisor).
+    """
+    from ground.rl.checkpoint import LoadedPolicy, load_policy
+
+    if isinstance(policy, LoadedPolicy):
+        label, factory = f"{policy.algo}:{policy.path}", _checkpoint_factory(policy, seed, deterministic)
+    elif callable(policy):
+        fn = policy
+        label, factory = getattr(policy, "__name__", "callable"), (lambda env: fn)
+    else:
+        kind, value = parse_policy(policy)
+        if kind == "rule":
+            label = value
+            factory = lambda env: rule_policy(value, env.spec, seed=seed)  # noqa: E731
+        elif kind == "bundle":
+            path = Path(value)
+            label = f"bundle:{path.name}"
+            factory = lambda env: bundle_policy(path, env.spec, env.n)  # noqa: E731
+        else:
+            loaded = load_policy(value, which)
+            label, factory = f"{loaded.algo}:{loaded.path}", _checkpoint_factory(loaded, seed, deterministic)
+    if supervisor is None:
+        return label, factory
+    return f"{label}+supervisor", supervised(factory, supervisor)
+
+
+def satellite_telemetry(tel: SatelliteTelemetry, env: int, sat: int) -> SatelliteTelemetry:
+    """The batch-shape-() telemetry of satellite ``sat`` of env ``env`` from a (B, N) record."""
+    return SatelliteTelemetry(**{f: np.asarray(getattr(tel, f))[env, sat] for f in tel.__dataclass_fields__})
+
+
+def supervised(factory: PolicyFactory, config: SupervisorConfig) -> PolicyFactory:
+    """Wrap a factory so every proposal passes one flight supervisor per satellite.
+
+    The env's observation and action mask are ``encode`` / ``action_mask`` of the very telemetry
+    handed to the supervisor (the simulator calls the same encoder), so they are not recomputed.
+    """
+    from flight.supervisor import Supervisor
+
+    def build(env: VectorConstellation) -> PolicyFn:
+        inner = factory(env)
+        supervisors = [Supervisor(env.spec, config) for _ in range(env.n)]
+
+        def act(obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+            proposed = np.asarray(inner(obs, mask), dtype=np.int64)
+            tel = env.telemetry()
+            out = proposed.copy()
+            for b in range(proposed.shape[0]):
+                for n in range(proposed.shape[1]):
+                    verdict = supervisors[n].review(satellite_telemetry(tel, b, n), mask[b, n],
+                                                    int(proposed[b, n]), obs=obs[b, n])
+                    out[b, n] = verdict.action
+            return out
+
+        return act
+
+    return build
+

@@ -1,0 +1,106 @@
+"""The one episode runner (sim.rollout) and the one policy factory (ground.policies)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import typer
+from typer.testing import CliRunner
+
+import sim
+from flight.config import SupervisorConfig
+from ground.cli.train import register
+from ground.experiments.baselines import play
+from ground.policies import parse_policy, policy_factory
+from ground.rl.evaluate import evaluate
+from interfaces.actions import Action
+from sim.config import ConfigError
+from sim.rollout import duplicate_share, episode_quota, failure_share, run_episodes
+
+
+def _mini(**update) -> sim.ScenarioConfig:
+    return sim.get_scenario("cluster").model_copy(
+        update={"name": "cluster-mini", "num_targets": 200, "episode_duration_s": 600.0, **update})
+
+
+def test_runner_is_seeded_and_splits_episodes_over_envs():
+    assert episode_quota(5, 3).tolist() == [2, 2, 1]
+    a = run_episodes(_mini(), "random", 5, seed=2, num_envs=3)
+    assert a["return"].shape == (5,) and not a["cut_short"].any()
+    b = run_episodes(_mini(), "random", 5, seed=2, num_envs=3)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    c = run_episodes(_mini(), "random", 5, seed=3, num_envs=3)
+    assert not np.array_equal(a["return"], c["return"])
+    # env i's first episode is the same whether it plays one or two
+    one = run_episodes(_mini(), "random", 3, seed=2, num_envs=3)
+    assert one["return"][0] == a["return"][0] and one["return"][2] == a["return"][4]
+    with pytest.raises(ConfigError, match="episodes must be >= 1"):
+        run_episodes(_mini(), "random", 0)
+    with pytest.raises(ConfigError, match="unknown baseline policy 'smart'"):
+        run_episodes(_mini(), "smart", 1)
+
+
+def test_runner_stops_runaway_episodes():
+    r = run_episodes(_mini(), "random", 3, seed=0, num_envs=2, max_steps=5)
+    assert r["cut_short"].all() and (r["steps"] == 5).all()
+
+
+def test_shares():
+    r = {"captures": np.array([4.0, 6.0]), "unique_captures": np.array([2.0, 3.0]), "failures": np.array([0, 2])}
+    assert duplicate_share(r) == pytest.approx(0.5) and failure_share(r) == 0.5
+    assert duplicate_share({"captures": np.zeros(2), "unique_captures": np.zeros(2)}) == 0.0
+
+
+def test_one_greedy_everywhere():
+    """eval, the experiments' baselines and the runner play the very same greedy policy."""
+    cfg = _mini()
+    ev = evaluate("greedy", cfg, episodes=4, seed=5, num_envs=2)
+    pl = play(cfg, "greedy", 4, seed=5, num_envs=2)
+    ro = run_episodes(cfg, "greedy", 4, seed=5, num_envs=2)
+    assert ev["per_episode"]["return"] == [r["return"] for r in pl["per_episode"]] == ro["return"].tolist()
+
+
+def test_factory_names_and_errors():
+    assert parse_policy("spread") == ("rule", "spread")
+    assert parse_policy("bundle:bundles/x") == ("bundle", "bundles/x")
+    assert parse_policy("checkpoint:runs/a") == ("checkpoint", "runs/a")
+    for bad in ("smart", "bundle:", "onnx:x"):
+        with pytest.raises(ConfigError, match="unknown policy"):
+            parse_policy(bad)
+    label, factory = policy_factory("resource-greedy", seed=1)
+    env = sim.VectorConstellation(_mini(), num_envs=2, seed=0)
+    obs, info = env.reset(seed=0)
+    assert label == "resource-greedy" and factory(env)(obs, info["action_mask"]).shape == (2, 4)
+
+
+def test_supervisor_applied_in_process_changes_what_is_commanded():
+    charge = Action.CHARGE.index(4)
+    always_charge = SupervisorConfig(load_power_w=1e6)  # no battery lasts to the eclipse end
+    label, factory = policy_factory("greedy", supervisor=always_charge)
+    assert label == "greedy+supervisor"
+    env = sim.VectorConstellation(_mini(), num_envs=2, seed=0)
+    obs, info = env.reset(seed=0)
+    assert (factory(env)(obs, info["action_mask"]) == charge).all()
+    r = evaluate("greedy", _mini(), episodes=2, seed=0, num_envs=2, supervisor=always_charge)
+    assert r["supervisor"] and r["mean"]["unique_captures"] == 0.0
+    nominal = evaluate("greedy", _mini(), episodes=2, seed=0, num_envs=2, supervisor=SupervisorConfig())
+    assert nominal["mean"]["return"] == evaluate("greedy", _mini(), episodes=2, seed=0, num_envs=2)["mean"]["return"]
+
+
+def test_eval_cli_prints_baselines_beside_the_policy(tmp_path):
+    app = typer.Typer()
+    register(app)
+    out = tmp_path / "spread.json"
+    res = CliRunner().invoke(app, ["eval", "--baseline", "spread", "--scenario", "single", "--episodes", "1",
+                                   "--num-envs", "1", "--baselines", "--supervisor", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "duplicate" in res.output and "failed %" in res.output
+    data = json.loads(out.read_text())
+    assert data["policy"] == "spread+supervisor" and data["supervisor"]
+    assert [b["policy"] for b in data["baselines"]] == ["random+supervisor", "greedy+supervisor",
+                                                        "resource-greedy+supervisor"]
+    assert all(b["per_episode"]["return"] for b in data["baselines"])
+    res = CliRunner().invoke(app, ["eval", "--baseline", "smart", "--scenario", "single"])
+    assert res.exit_code == 2 and "unknown policy 'smart'" in res.output
