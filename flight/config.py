@@ -30,6 +30,15 @@ capacity / limit. Example with every default::
     downlink_rule = true          # downlink only inside a ground-station window
     capture_rule = true           # capture only a slot holding a listed opportunity
     fallback = "charge"           # replacement for a refused capture/downlink: "charge" | "greedy"
+    energy_rule = true            # charge unless the battery lasts to the end of the current/next eclipse:
+    load_power_w = 11.2           #   always-on load [W] (bus 10 W + three wheels' base 0.4 W each)
+    energy_reserve_fraction = 0.05  # kept on top of that energy, fraction of capacity
+    wheel_load_fraction = 0.2     #   desaturate instead when the measured drain is > 2 x load_power_w and
+                                  #   |wheel speeds|_2 is above this fraction of the limit (the wheels draw)
+    wheel_margin_rule = true      # desaturate unless a slew leaves every wheel below wheel_max_fraction:
+    slew_wheel_fraction = 0.13    #   wheel-speed change a slew can add, fraction of the limit
+    storage_rule = true           # no capture with less free storage than one image:
+    storage_headroom_bits = 2.0e9 #   bits one image needs (the large image of the presets)
 
     [safe_mode]
     invalid_snapshots_to_safe = 1 # consecutive invalid/incomplete/stale snapshots that enter safe mode
@@ -126,6 +135,14 @@ class SupervisorConfig:
     downlink_rule: bool = True
     capture_rule: bool = True
     fallback: str = field(default="charge", metadata=_choices("charge", "greedy"))
+    energy_rule: bool = True
+    load_power_w: float = field(default=11.2, metadata=_range(0.0))
+    energy_reserve_fraction: float = field(default=0.05, metadata=_range(0.0, 1.0))
+    wheel_load_fraction: float = field(default=0.2, metadata=_range(0.0, 1.0))
+    wheel_margin_rule: bool = True
+    slew_wheel_fraction: float = field(default=0.13, metadata=_range(0.0, 1.0))
+    storage_rule: bool = True
+    storage_headroom_bits: float = field(default=2.0e9, metadata=_range(0.0))
 
 
 @dataclass(frozen=True)

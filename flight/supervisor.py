@@ -12,17 +12,44 @@ SAFE_MODE              the runtime is in safe mode                              
 BATTERY_LOW            ``battery_charge_j / battery_capacity_j < battery_min_fraction``  charge
 WHEEL_OVERSPEED        ``max |wheel_speed_rad_s| / wheel_speed_limit_rad_s >             desaturate
                        wheel_max_fraction`` (and BATTERY_LOW did not fire)
+WHEEL_MARGIN           a slew could push a wheel past ``wheel_max_fraction``:            desaturate
+                       ``|wheel_speed_rad_s|_2 / limit + slew_wheel_fraction >``
+                       ``wheel_max_fraction`` (and BATTERY_LOW did not fire)
+ENERGY_RESERVE         the battery would not last to the end of the current or next     charge (desaturate
+                       eclipse at the present load: ``battery_charge_j <``               when the wheels
+                       ``load x (end - max(now, start)) +``                              draw, see below)
+                       ``energy_reserve_fraction x capacity`` (and no wheel rule fired)
+STORAGE_HEADROOM       a capture with less than ``storage_headroom_bits`` free          downlink in a
+                                                                                         window, else charge
 DOWNLINK_NO_WINDOW     downlink outside the ground-station window                    fallback
 CAPTURE_NOT_LISTED     capture of a slot holding no listed opportunity               fallback
 MASKED                 any other action the action mask forbids (or out of range)    fallback
 =====================  ============================================================  ==================
+
+The look-ahead rules read only telemetry. ENERGY_RESERVE: in sunlight the satellite can
+still charge before the eclipse, so what must be stored is the eclipse's own energy (from its
+start, or from now inside it, to its end, or to the mission end if that comes first) at the
+present load, plus a reserve; in eclipse charge is the lowest-load action. The present load is
+the larger of the always-on load (bus plus wheel base power, ``load_power_w``) and the net
+drain measured from the last two snapshots (battery charge drop / time between them): with
+fast wheels the motors' share of the load (momentum moved between wheels as the body turns)
+can be tens of times the base load, and telemetry shows it only as that drop. When the
+measured drain exceeds EXCESS_LOAD_FACTOR x ``load_power_w`` and the wheel-speed norm is above
+``wheel_load_fraction`` of the limit, the rule desaturates instead of charging (motor power
+grows with wheel speed; dumping momentum is what lowers it). WHEEL_MARGIN: a slew re-expresses the stored momentum in
+the new body axes, so any one wheel can end up with the whole norm of the three wheel speeds
+(equal spin inertias), and the slew's own body rate adds up to ``slew_wheel_fraction`` of the
+limit (max body inertia x max slew rate / wheel spin inertia: 121 kg m^2 x 0.0524 rad/s /
+0.0796 kg m^2 = 80 rad/s, 0.13 of 628 rad/s); the rule fires before that sum reaches the
+limit. STORAGE_HEADROOM: an image that does not fit is lost and its capture takes no time.
 
 The fallback is charge (``fallback = "charge"``) or the rule policy of
 :func:`interfaces.baselines.greedy_actions` (``"greedy"``), which only picks valid actions.
 BATTERY_LOW wins over WHEEL_OVERSPEED: desaturation fires thrusters (80 W), and an empty
 battery is as fatal as a saturated wheel. The wheel rule still applies in safe mode
 (sun-pointing with a wheel near its limit is not safe). Every rule can be switched off
-(``battery_rule``, ``wheel_rule``, ``downlink_rule``, ``capture_rule``); the safe-mode rule
+(``battery_rule``, ``wheel_rule``, ``wheel_margin_rule``, ``energy_rule``, ``storage_rule``,
+``downlink_rule``, ``capture_rule``); the safe-mode rule
 and the policy-fault rules cannot.
 
 Snapshots that cannot be decided on at all (invalid, stale or incomplete telemetry) are
@@ -52,6 +79,10 @@ from interfaces.mavlink.dialect import SafeModeReason
 from interfaces.observation import ObservationSpec
 from interfaces.telemetry import SatelliteTelemetry
 
+EXCESS_LOAD_FACTOR = 2.0
+"""ENERGY_RESERVE desaturates instead of charging when the measured drain exceeds this many times
+``load_power_w`` and the wheels spin (``wheel_load_fraction``): what draws is the wheels' motors."""
+
 
 class Rule(enum.IntEnum):
     """Why the commanded action differs from the policy's (EOMARL_EVENT OVERRIDE ``arg``)."""
@@ -68,6 +99,9 @@ class Rule(enum.IntEnum):
     INVALID_TELEMETRY = 9
     STALE_TELEMETRY = 10
     INCOMPLETE_SNAPSHOT = 11
+    ENERGY_RESERVE = 12
+    WHEEL_MARGIN = 13
+    STORAGE_HEADROOM = 14
 
 
 @dataclass(frozen=True)
@@ -107,6 +141,20 @@ class Supervisor:
         self.charge = Action.CHARGE.index(k)
         self.desaturate = Action.DESATURATE.index(k)
         self.downlink = Action.DOWNLINK.index(k)
+        self._last_energy: tuple[float, float] | None = None  # (mission time s, battery charge J)
+        self.measured_load_w = 0.0
+        """Net battery drain [W] over the last decision interval (0 before the second snapshot)."""
+
+    def _measure_load(self, tel: SatelliteTelemetry) -> float:
+        """Update and return the net drain [W] seen since the previous snapshot (restarts when time goes back)."""
+        now, charge = float(tel.mission_time_s), float(tel.battery_charge_j)
+        last = self._last_energy
+        if last is None or now < last[0]:
+            self.measured_load_w = 0.0
+        elif now > last[0]:
+            self.measured_load_w = (last[1] - charge) / (now - last[0])
+        self._last_energy = (now, charge)
+        return self.measured_load_w
 
     # -- measurements (python floats: cheaper than numpy for scalars) ---------
 
@@ -122,6 +170,27 @@ class Supervisor:
         limit = float(tel.wheel_speed_limit_rad_s)
         speed = float(np.max(np.abs(tel.wheel_speed_rad_s)))
         return speed / limit if limit > 0 else math.nan
+
+    @staticmethod
+    def wheel_after_slew_fraction(tel: SatelliteTelemetry, slew_fraction: float) -> float:
+        """Worst wheel speed after a slew / wheel limit: |speeds|_2 / limit + ``slew_fraction``."""
+        limit = float(tel.wheel_speed_limit_rad_s)
+        w = np.asarray(tel.wheel_speed_rad_s, dtype=np.float64)
+        norm = math.sqrt(float(w @ w))
+        return norm / limit + slew_fraction if limit > 0 else math.nan
+
+    @staticmethod
+    def eclipse_energy_j(tel: SatelliteTelemetry, load_w: float) -> float:
+        """Energy [J] to run ``load_w`` [W] from now, or from the next eclipse start, to its end.
+
+        The end is capped at the mission end; no eclipse (infinite times) needs nothing.
+        """
+        now = float(tel.mission_time_s)
+        end = min(float(tel.eclipse_end_s), float(tel.mission_duration_s))
+        start = max(float(tel.eclipse_start_s), now)
+        if not math.isfinite(end):
+            return 0.0
+        return load_w * max(end - start, 0.0)
 
     def _fallback(self, obs: np.ndarray | None, mask: np.ndarray) -> int:
         if self.config.fallback == "greedy" and obs is not None:
@@ -171,12 +240,42 @@ class Supervisor:
                     action = self.charge
                     fired.append(Rule.BATTERY_LOW)
                     details.append(f"battery {frac:.3f} < {cfg.battery_min_fraction:g}")
+        wheel_fired = False
         if cfg.wheel_rule and not battery_low:
             frac = self.wheel_fraction(tel)
-            if not frac <= cfg.wheel_max_fraction and action != self.desaturate:
-                action = self.desaturate
-                fired.append(Rule.WHEEL_OVERSPEED)
-                details.append(f"wheel {frac:.3f} > {cfg.wheel_max_fraction:g}")
+            if not frac <= cfg.wheel_max_fraction:
+                wheel_fired = True
+                if action != self.desaturate:
+                    action = self.desaturate
+                    fired.append(Rule.WHEEL_OVERSPEED)
+                    details.append(f"wheel {frac:.3f} > {cfg.wheel_max_fraction:g}")
+        if cfg.wheel_margin_rule and not battery_low and not wheel_fired:
+            frac = self.wheel_after_slew_fraction(tel, cfg.slew_wheel_fraction)
+            if not frac <= cfg.wheel_max_fraction:
+                wheel_fired = True
+                if action != self.desaturate:
+                    action = self.desaturate
+                    fired.append(Rule.WHEEL_MARGIN)
+                    details.append(f"wheel after a slew {frac:.3f} > {cfg.wheel_max_fraction:g}")
+        measured = self._measure_load(tel)
+        if cfg.energy_rule and not battery_low and not wheel_fired:
+            load = max(cfg.load_power_w, measured)
+            need = self.eclipse_energy_j(tel, load) + cfg.energy_reserve_fraction * float(tel.battery_capacity_j)
+            have = float(tel.battery_charge_j)
+            if not have >= need:
+                wheels_draw = (measured > EXCESS_LOAD_FACTOR * cfg.load_power_w
+                               and self.wheel_after_slew_fraction(tel, 0.0) >= cfg.wheel_load_fraction)
+                target = self.desaturate if wheels_draw else self.charge
+                if action != target:
+                    action = target
+                    fired.append(Rule.ENERGY_RESERVE)
+                    details.append(f"battery {have:.0f} J < {need:.0f} J to the eclipse end at {load:.1f} W")
+        if cfg.storage_rule and 0 <= action < self.k:
+            free = float(tel.storage_capacity_bits) - float(tel.storage_bits)
+            if not free >= cfg.storage_headroom_bits:
+                action = self.downlink if mask[self.downlink] else self.charge
+                fired.append(Rule.STORAGE_HEADROOM)
+                details.append(f"free storage {free:.3g} bit < {cfg.storage_headroom_bits:.3g}")
         valid = 0 <= action < self.n_actions and bool(mask[action])
         if not valid:
             if action == self.downlink:

@@ -35,8 +35,9 @@ def test_battery_below_threshold_forces_charge():
     assert v.action == CHARGE and v.rule is Rule.BATTERY_LOW and v.overridden
     assert "battery 0.050 < 0.1" in v.detail
     assert review(tel, CHARGE).rule is Rule.NONE  # already charging: no override
-    off = review(tel, 0, config=SupervisorConfig(battery_rule=False))
+    off = review(tel, 0, config=SupervisorConfig(battery_rule=False, energy_rule=False))
     assert off.action == 0 and off.rule is Rule.NONE
+    assert review(tel, 0, config=SupervisorConfig(battery_rule=False)).rule is Rule.ENERGY_RESERVE
 
 
 def test_battery_threshold_is_configurable_and_strict():
@@ -52,8 +53,10 @@ def test_wheel_above_threshold_forces_desaturate():
     v = review(tel, 1)
     assert v.action == DESAT and v.rule is Rule.WHEEL_OVERSPEED and "wheel 0.900 > 0.85" in v.detail
     assert review(tel, DESAT).rule is Rule.NONE
-    assert review(tel, 1, config=SupervisorConfig(wheel_max_fraction=0.95)).action == 1
-    assert review(tel, 1, config=SupervisorConfig(wheel_rule=False)).action == 1
+    no_margin = {"wheel_margin_rule": False}
+    assert review(tel, 1, config=SupervisorConfig(wheel_max_fraction=0.95, **no_margin)).action == 1
+    assert review(tel, 1, config=SupervisorConfig(wheel_rule=False, **no_margin)).action == 1
+    assert review(tel, 1, config=SupervisorConfig(wheel_max_fraction=0.95)).rule is Rule.WHEEL_MARGIN
 
 
 def test_battery_rule_wins_over_wheel_rule():
@@ -189,3 +192,94 @@ def test_restored_safe_mode():
     sm = SafeMode(restore=SafeModeReason.POLICY_FAULT)
     assert sm.active and sm.reason is SafeModeReason.POLICY_FAULT
     assert not SafeMode(restore=SafeModeReason.NONE).active
+
+
+# -- look-ahead rules ---------------------------------------------------------------------------
+
+SMALL = 50 * 3600.0  # a 50 Wh battery [J]
+
+
+def test_energy_reserve_charges_for_the_coming_eclipse():
+    # eclipse from now+1000 s to now+3000 s: 11.2 W x 2000 s = 22.4 kJ, plus 5 % of 180 kJ = 31.4 kJ
+    low = example_telemetry(NOW, battery_capacity_j=np.float64(SMALL), battery_charge_j=np.float64(30e3))
+    v = review(low, 0)
+    assert v.action == CHARGE and v.rule is Rule.ENERGY_RESERVE and "31400 J" in v.detail
+    ok = example_telemetry(NOW, battery_capacity_j=np.float64(SMALL), battery_charge_j=np.float64(32e3))
+    assert review(ok, 0).action == 0
+    assert review(low, CHARGE).rule is Rule.NONE
+    assert review(low, 0, config=SupervisorConfig(energy_rule=False)).action == 0
+    assert review(low, 0, config=SupervisorConfig(load_power_w=10.0)).action == 0  # 20 kJ + 9 kJ = 29 kJ
+
+
+def test_energy_reserve_inside_an_eclipse_counts_what_remains_and_stops_at_mission_end():
+    inside = dict(battery_capacity_j=np.float64(SMALL), eclipse_start_s=np.float64(NOW - 500.0),
+                  eclipse_end_s=np.float64(NOW + 1000.0))
+    # 11.2 W x 1000 s + 9 kJ = 20.2 kJ
+    assert review(example_telemetry(NOW, battery_charge_j=np.float64(20e3), **inside), 0).rule is Rule.ENERGY_RESERVE
+    assert review(example_telemetry(NOW, battery_charge_j=np.float64(21e3), **inside), 0).action == 0
+    # the mission ends 100 s from now: 1.12 kJ + 9 kJ (19 kJ would not last the eclipse)
+    end = dict(inside, mission_duration_s=np.float64(NOW + 100.0))
+    assert review(example_telemetry(NOW, battery_charge_j=np.float64(19e3), **end), 0).action == 0
+    assert review(example_telemetry(NOW, battery_charge_j=np.float64(19e3), **inside), 0).action == CHARGE
+    none = dict(battery_capacity_j=np.float64(SMALL), eclipse_start_s=np.float64(np.inf),
+                eclipse_end_s=np.float64(np.inf))
+    assert review(example_telemetry(NOW, battery_charge_j=np.float64(19e3), **none), 0).action == 0
+    assert Supervisor.eclipse_energy_j(example_telemetry(NOW, **none), 11.2) == 0.0
+
+
+def test_wheel_margin_looks_at_the_norm_of_the_wheel_speeds():
+    # no single wheel above 0.85 x 628.3, but the norm 0.75 + slew 0.13 = 0.88 > 0.85
+    w = 0.75 * 628.3 / np.sqrt(3.0)
+    tel = example_telemetry(NOW, wheel_speed_rad_s=np.array([w, -w, w]))
+    v = review(tel, 2)
+    assert v.action == DESAT and v.rule is Rule.WHEEL_MARGIN and "after a slew 0.880" in v.detail
+    assert review(tel, 2, config=SupervisorConfig(slew_wheel_fraction=0.05)).action == 2
+    assert review(tel, 2, config=SupervisorConfig(wheel_margin_rule=False)).action == 2
+    calm = example_telemetry(NOW, wheel_speed_rad_s=np.array([0.4 * 628.3, 0.0, 0.0]))
+    assert review(calm, 2).action == 2
+    assert Supervisor.wheel_after_slew_fraction(calm, 0.13) == pytest.approx(0.53)
+
+
+def test_wheel_margin_wins_over_energy_reserve_but_battery_low_wins_over_both():
+    w = 0.8 * 628.3
+    tel = example_telemetry(NOW, battery_capacity_j=np.float64(SMALL), battery_charge_j=np.float64(25e3),
+                            wheel_speed_rad_s=np.array([w, 0.0, 0.0]))
+    assert review(tel, 0).rule is Rule.WHEEL_MARGIN  # a slew to the sun could saturate the wheel
+    empty = example_telemetry(NOW, battery_capacity_j=np.float64(SMALL), battery_charge_j=np.float64(10e3),
+                              wheel_speed_rad_s=np.array([w, 0.0, 0.0]))
+    assert review(empty, 0).rule is Rule.BATTERY_LOW
+
+
+def test_storage_headroom_refuses_captures_that_cannot_be_stored():
+    full = example_telemetry(NOW, storage_bits=np.float64(4e12 - 1e9))  # 1 Gbit free < 2 Gbit
+    v = review(full, 0)
+    assert v.action == DOWNLINK and v.rule is Rule.STORAGE_HEADROOM  # a window is open now
+    closed = example_telemetry(NOW, storage_bits=np.float64(4e12 - 1e9), station_open_s=np.float64(NOW + 50.0),
+                               station_close_s=np.float64(NOW + 80.0))
+    assert review(closed, 0).action == CHARGE
+    assert review(full, DESAT).action == DESAT  # only captures need room
+    assert review(full, 0, config=SupervisorConfig(storage_headroom_bits=5e8)).action == 0
+    assert review(full, 0, config=SupervisorConfig(storage_rule=False)).action == 0
+
+
+def test_energy_reserve_uses_the_measured_drain_and_desaturates_when_the_wheels_draw():
+    sup = Supervisor(DEFAULT_SPEC, SupervisorConfig())
+    fast = np.array([0.4 * 628.3, 0.0, 0.0])
+    kw = dict(battery_capacity_j=np.float64(SMALL), wheel_speed_rad_s=fast)
+    first = example_telemetry(NOW, battery_charge_j=np.float64(120e3), **kw)
+    assert sup.review(first, action_mask(first), 0).action == 0  # 22.4 kJ + 9 kJ needed: fine
+    # 100 s later 20 kJ less: 200 W drain, 2000 s of eclipse need 400 kJ > 100 kJ
+    second = example_telemetry(NOW + 100.0, battery_charge_j=np.float64(100e3), **kw)
+    v = sup.review(second, action_mask(second), 0)
+    assert sup.measured_load_w == pytest.approx(200.0)
+    assert v.action == DESAT and v.rule is Rule.ENERGY_RESERVE and "200.0 W" in v.detail
+    # the same drain with slow wheels: charge
+    slow = Supervisor(DEFAULT_SPEC, SupervisorConfig())
+    kw["wheel_speed_rad_s"] = np.array([10.0, 0.0, 0.0])
+    for t, e in ((NOW, 120e3), (NOW + 100.0, 100e3)):
+        tel = example_telemetry(t, battery_charge_j=np.float64(e), **kw)
+        v = slow.review(tel, action_mask(tel), 0)
+    assert v.action == CHARGE and v.rule is Rule.ENERGY_RESERVE
+    # time going back (a new mission) forgets the measurement
+    again = example_telemetry(NOW - 500.0, battery_charge_j=np.float64(100e3), **kw)
+    assert slow.review(again, action_mask(again), 0).action == 0 and slow.measured_load_w == 0.0
