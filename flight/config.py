@@ -33,8 +33,8 @@ capacity / limit. Example with every default::
     energy_rule = true            # charge unless the battery lasts to the end of the current/next eclipse:
     load_power_w = 11.2           #   always-on load [W] (bus 10 W + three wheels' base 0.4 W each)
     energy_reserve_fraction = 0.05  # kept on top of that energy, fraction of capacity
-    wheel_load_fraction = 0.2     #   desaturate instead when the measured drain is > 2 x load_power_w and
-                                  #   |wheel speeds|_2 is above this fraction of the limit (the wheels draw)
+    wheel_load_fraction = 0.2     #   with |wheel speeds|_2 above this fraction of the limit the measured drain
+                                  #   counts too, and above 2 x load_power_w it desaturates (the wheels draw)
     wheel_margin_rule = true      # desaturate unless a slew leaves every wheel below wheel_max_fraction:
     slew_wheel_fraction = 0.13    #   wheel-speed change a slew can add, fraction of the limit
     storage_rule = true           # no capture with less free storage than one image:

@@ -2,8 +2,9 @@
 
 ``eomarl-flight --rule-policy greedy`` runs :class:`GreedyPolicy` instead of a bundle: a
 policy-free smoke test of the whole link (SITL harness bring-up, benchmarks, deployment
-checks). It is :func:`interfaces.baselines.greedy_actions`, so its decisions equal the
-``greedy`` baseline's in the simulator.
+checks). ``greedy``, ``spread`` and ``resource-greedy`` are the rule policies of
+:mod:`interfaces.baselines` (:class:`~interfaces.baselines.RulePolicy`, zero-time guard
+included), so their decisions equal the baselines' in the simulator.
 """
 
 from __future__ import annotations
@@ -11,24 +12,44 @@ from __future__ import annotations
 import numpy as np
 
 from interfaces.actions import Action
-from interfaces.baselines import GreedyRules, greedy_actions
+from interfaces.baselines import rule_policy as baseline_rule
 from interfaces.observation import DEFAULT_SPEC, ObservationSpec, get_spec
 
 
-class GreedyPolicy:
-    """The greedy rule baseline as a flight policy (``logits``: 0 for the choice, -inf elsewhere)."""
+class RuleFlightPolicy:
+    """A rule of :mod:`interfaces.baselines` as a flight policy (``logits``: 0 for the choice, -inf elsewhere)."""
 
-    def __init__(self, spec: ObservationSpec = DEFAULT_SPEC, sat_id: int = 0, rules: GreedyRules | None = None):
+    rule = "greedy"
+
+    def __init__(self, spec: ObservationSpec = DEFAULT_SPEC, sat_id: int = 0):
         self.spec = spec
         self.sat_id = int(sat_id)
-        self.rules = rules or GreedyRules()
-        self.manifest = {"kind": "rule", "name": "greedy", "spec": spec.name, "spec_hash": spec.hash}
+        self._rule = baseline_rule(self.rule, spec, sat_index=self.sat_id)
+        self.manifest = {"kind": "rule", "name": self.rule, "spec": spec.name, "spec_hash": spec.hash}
 
     def decide(self, obs: np.ndarray, mask: np.ndarray) -> tuple[int, np.ndarray]:
-        action = int(greedy_actions(obs, mask, self.spec, self.rules))
+        action = int(self._rule(obs, mask))
         logits = np.full(self.spec.n_actions, -np.inf, dtype=np.float32)
         logits[action] = 0.0
         return action, logits
+
+
+class GreedyPolicy(RuleFlightPolicy):
+    """The greedy rule."""
+
+    rule = "greedy"
+
+
+class SpreadPolicy(RuleFlightPolicy):
+    """The spread rule: satellite ``sat_id`` takes the ``sat_id``-th best target of its list."""
+
+    rule = "spread"
+
+
+class ResourceGreedyPolicy(RuleFlightPolicy):
+    """The resource-aware greedy rule."""
+
+    rule = "resource-greedy"
 
 
 class ChargePolicy:
@@ -46,7 +67,8 @@ class ChargePolicy:
         return action, logits
 
 
-RULE_POLICIES = {"greedy": GreedyPolicy, "charge": ChargePolicy}
+RULE_POLICIES = {"greedy": GreedyPolicy, "spread": SpreadPolicy, "resource-greedy": ResourceGreedyPolicy,
+                 "charge": ChargePolicy}
 """Names accepted by ``--rule-policy``."""
 
 

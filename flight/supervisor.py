@@ -30,13 +30,14 @@ The look-ahead rules read only telemetry. ENERGY_RESERVE: in sunlight the satell
 still charge before the eclipse, so what must be stored is the eclipse's own energy (from its
 start, or from now inside it, to its end, or to the mission end if that comes first) at the
 present load, plus a reserve; in eclipse charge is the lowest-load action. The present load is
-the larger of the always-on load (bus plus wheel base power, ``load_power_w``) and the net
-drain measured from the last two snapshots (battery charge drop / time between them): with
-fast wheels the motors' share of the load (momentum moved between wheels as the body turns)
-can be tens of times the base load, and telemetry shows it only as that drop. When the
-measured drain exceeds EXCESS_LOAD_FACTOR x ``load_power_w`` and the wheel-speed norm is above
-``wheel_load_fraction`` of the limit, the rule desaturates instead of charging (motor power
-grows with wheel speed; dumping momentum is what lowers it). WHEEL_MARGIN: a slew re-expresses the stored momentum in
+the always-on load (bus plus wheel base power, ``load_power_w``); while the wheel-speed norm is
+above ``wheel_load_fraction`` of the limit it is the larger of that and the net drain measured
+from the last two snapshots (battery charge drop / time between them): with fast wheels the
+motors' share of the load (momentum moved between wheels as the body turns) can be tens of
+times the base load, and telemetry shows it only as that drop. When the measured drain then
+exceeds EXCESS_LOAD_FACTOR x ``load_power_w``, the rule desaturates instead of charging (motor
+power grows with wheel speed; dumping momentum is what lowers it). Slow wheels ignore the
+measurement, so a jump in the battery reading alone does not override the policy. WHEEL_MARGIN: a slew re-expresses the stored momentum in
 the new body axes, so any one wheel can end up with the whole norm of the three wheel speeds
 (equal spin inertias), and the slew's own body rate adds up to ``slew_wheel_fraction`` of the
 limit (max body inertia x max slew rate / wheel spin inertia: 121 kg m^2 x 0.0524 rad/s /
@@ -259,12 +260,12 @@ class Supervisor:
                     details.append(f"wheel after a slew {frac:.3f} > {cfg.wheel_max_fraction:g}")
         measured = self._measure_load(tel)
         if cfg.energy_rule and not battery_low and not wheel_fired:
-            load = max(cfg.load_power_w, measured)
+            spinning = self.wheel_after_slew_fraction(tel, 0.0) >= cfg.wheel_load_fraction
+            load = max(cfg.load_power_w, measured) if spinning else cfg.load_power_w
             need = self.eclipse_energy_j(tel, load) + cfg.energy_reserve_fraction * float(tel.battery_capacity_j)
             have = float(tel.battery_charge_j)
             if not have >= need:
-                wheels_draw = (measured > EXCESS_LOAD_FACTOR * cfg.load_power_w
-                               and self.wheel_after_slew_fraction(tel, 0.0) >= cfg.wheel_load_fraction)
+                wheels_draw = spinning and measured > EXCESS_LOAD_FACTOR * cfg.load_power_w
                 target = self.desaturate if wheels_draw else self.charge
                 if action != target:
                     action = target

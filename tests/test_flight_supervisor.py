@@ -273,13 +273,19 @@ def test_energy_reserve_uses_the_measured_drain_and_desaturates_when_the_wheels_
     v = sup.review(second, action_mask(second), 0)
     assert sup.measured_load_w == pytest.approx(200.0)
     assert v.action == DESAT and v.rule is Rule.ENERGY_RESERVE and "200.0 W" in v.detail
-    # the same drain with slow wheels: charge
+    # a drain under 2 x 11.2 W: charge (the measurement still counts: 20 W x 2000 s + 9 kJ = 49 kJ)
+    mild = Supervisor(DEFAULT_SPEC, SupervisorConfig())
+    for t, e in ((NOW, 48e3), (NOW + 100.0, 46e3)):
+        tel = example_telemetry(t, battery_charge_j=np.float64(e), **kw)
+        v = mild.review(tel, action_mask(tel), 0)
+    assert v.action == CHARGE and v.rule is Rule.ENERGY_RESERVE and "20.0 W" in v.detail
+    # slow wheels: the measured drain is not attributed to anything, the always-on load counts
     slow = Supervisor(DEFAULT_SPEC, SupervisorConfig())
     kw["wheel_speed_rad_s"] = np.array([10.0, 0.0, 0.0])
     for t, e in ((NOW, 120e3), (NOW + 100.0, 100e3)):
         tel = example_telemetry(t, battery_charge_j=np.float64(e), **kw)
         v = slow.review(tel, action_mask(tel), 0)
-    assert v.action == CHARGE and v.rule is Rule.ENERGY_RESERVE
+    assert v.action == 0 and slow.measured_load_w == pytest.approx(200.0)
     # time going back (a new mission) forgets the measurement
     again = example_telemetry(NOW - 500.0, battery_charge_j=np.float64(100e3), **kw)
     assert slow.review(again, action_mask(again), 0).action == 0 and slow.measured_load_w == 0.0
