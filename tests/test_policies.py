@@ -104,3 +104,14 @@ def test_eval_cli_prints_baselines_beside_the_policy(tmp_path):
     assert all(b["per_episode"]["return"] for b in data["baselines"])
     res = CliRunner().invoke(app, ["eval", "--baseline", "smart", "--scenario", "single"])
     assert res.exit_code == 2 and "unknown policy 'smart'" in res.output
+
+
+def test_baselines_command_writes_the_table(tmp_path):
+    app = typer.Typer()
+    register(app)
+    res = CliRunner().invoke(app, ["baselines", "--scenario", "single", "--episodes", "1", "--num-envs", "1",
+                                   "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    data = json.loads((tmp_path / "baselines.json").read_text())
+    assert [(r["policy"], r["supervisor"]) for r in data["rows"]][:2] == [("random", False), ("random", True)]
+    assert len(data["rows"]) == 8 and "| single | spread | yes |" in (tmp_path / "baselines.md").read_text()

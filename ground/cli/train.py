@@ -222,10 +222,40 @@ def _chunk_progress(done: int, total: int) -> None:
         console.print(f"  {done}/{total} evaluation chunks done")
 
 
+@_friendly
+def baselines_command(
+    scenario: list[str] = typer.Option(None, "--scenario", help="preset or .toml (repeatable; default: the table's)"),
+    episodes: int = typer.Option(32, "--episodes", min=1),
+    seed: int = typer.Option(0, "--seed"),
+    num_envs: int = typer.Option(16, "--num-envs", min=1),
+    out: Path = typer.Option(Path("results/baselines"), "--out", help="writes baselines.json and baselines.md here"),
+) -> None:
+    """Every rule baseline without and with the flight supervisor: return, failures, duplicates, supervisor cost."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from ground.experiments.baselines import TABLE_SCENARIOS, baseline_table, table_markdown
+    from ground.io import write_bytes_atomic, write_json_atomic
+    from interfaces.baselines import RULE_NAMES
+
+    scenarios = tuple(scenario) if scenario else TABLE_SCENARIOS
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console, transient=True) as bar:
+        task = bar.add_task("baselines", total=2 * len(scenarios) * len(RULE_NAMES))
+        rows = baseline_table(scenarios, episodes=episodes, seed=seed, num_envs=num_envs,
+                              progress=lambda text: bar.update(task, advance=1, description=text))
+    text = table_markdown(rows)
+    write_json_atomic(out / "baselines.json", {"episodes": episodes, "seed": seed, "num_envs": num_envs,
+                                               "scenarios": list(scenarios), "rows": rows})
+    write_bytes_atomic(out / "baselines.md", text.encode())
+    console.print(text)
+    console.print(f"wrote {out / 'baselines.json'} and {out / 'baselines.md'}")
+
+
 def register(app: typer.Typer) -> None:
-    """Add the ``train`` and ``eval`` commands to ``app`` (the lead's ``eomarl`` CLI)."""
+    """Add the ``train``, ``eval`` and ``baselines`` commands to ``app`` (the lead's ``eomarl`` CLI)."""
     app.command("train")(train_command)
     app.command("eval")(eval_command)
+    app.command("baselines")(baselines_command)
 
 
 def main() -> None:

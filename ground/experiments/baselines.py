@@ -67,3 +67,52 @@ def play(scenario, policy: str, episodes: int, seed: int = 0, num_envs: int = 16
         "mean": {key: float(np.mean([r[key] for r in rows])) for key in keys},
         "std": {key: float(np.std([r[key] for r in rows])) for key in keys},
     }
+
+
+TABLE_SCENARIOS = ("cluster", "cluster-random", "cluster-limited-battery", "single",
+                   "ground/configs/scenarios/cluster-random-limited-battery.toml")
+"""The scenarios of the committed baselines table (the last one a stress case: both hard factors)."""
+
+TABLE_COLUMNS = ("scenario", "policy", "supervisor", "episodes", "return_mean", "return_std", "failure_pct",
+                 "duplicate_share", "supervisor_cost_pct")
+
+
+def baseline_table(scenarios=TABLE_SCENARIOS, policies=None, episodes: int = 32, seed: int = 0,
+                   num_envs: int = 16, progress=None) -> list[dict]:
+    """Every rule, without and with the flight supervisor (default ``[supervisor]``), on the same episodes.
+
+    Returns one row per (scenario, policy, supervisor) with :data:`TABLE_COLUMNS`;
+    ``supervisor_cost_pct`` is the return lost to the supervisor in % of the bare rule's return
+    (negative: it gained). ``progress(text)`` is called after each row.
+    """
+    from flight.config import SupervisorConfig
+    from interfaces.baselines import RULE_NAMES
+
+    rows = []
+    for scenario in scenarios:
+        for policy in policies or RULE_NAMES:
+            bare = play(scenario, policy, episodes, seed=seed, num_envs=num_envs)
+            sup = play(scenario, policy, episodes, seed=seed, num_envs=num_envs, supervisor=SupervisorConfig())
+            base = bare["mean"]["return"]
+            for result, on in ((bare, False), (sup, True)):
+                cost = 100.0 * (base - result["mean"]["return"]) / abs(base) if (on and base) else 0.0
+                rows.append({"scenario": result["scenario"], "policy": policy, "supervisor": on,
+                             "episodes": result["episodes"], "return_mean": result["mean"]["return"],
+                             "return_std": result["std"]["return"],
+                             "failure_pct": 100.0 * result["failure_share"],
+                             "duplicate_share": result["duplicate_share"], "supervisor_cost_pct": cost})
+                if progress is not None:
+                    progress(f"{result['scenario']} {result['policy']}: {result['mean']['return']:.2f}")
+    return rows
+
+
+def table_markdown(rows: list[dict]) -> str:
+    """The table as markdown (one line per row)."""
+    lines = ["| scenario | policy | supervisor | return (mean ± std) | failed episodes | duplicate share "
+             "| supervisor cost |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        cost = f"{r['supervisor_cost_pct']:+.1f} %" if r["supervisor"] else ""
+        lines.append(f"| {r['scenario']} | {r['policy']} | {'yes' if r['supervisor'] else 'no'} | "
+                     f"{r['return_mean']:.2f} ± {r['return_std']:.2f} | {r['failure_pct']:.1f} % | "
+                     f"{r['duplicate_share']:.2f} | {cost} |")
+    return "\n".join(lines) + "\n"
