@@ -37,12 +37,14 @@ motors' share of the load (momentum moved between wheels as the body turns) can 
 times the base load, and telemetry shows it only as that drop. When the measured drain then
 exceeds EXCESS_LOAD_FACTOR x ``load_power_w``, the rule desaturates instead of charging (motor
 power grows with wheel speed; dumping momentum is what lowers it). Slow wheels ignore the
-measurement, so a jump in the battery reading alone does not override the policy. WHEEL_MARGIN: a slew re-expresses the stored momentum in
-the new body axes, so any one wheel can end up with the whole norm of the three wheel speeds
-(equal spin inertias), and the slew's own body rate adds up to ``slew_wheel_fraction`` of the
-limit (max body inertia x max slew rate / wheel spin inertia: 121 kg m^2 x 0.0524 rad/s /
-0.0796 kg m^2 = 80 rad/s, 0.13 of 628 rad/s); the rule fires before that sum reaches the
-limit. STORAGE_HEADROOM: an image that does not fit is lost and its capture takes no time.
+measurement, so a jump in the battery reading alone does not override the policy.
+
+WHEEL_MARGIN: a slew re-expresses the stored momentum in the new body axes, so any one wheel
+can end up with the whole norm of the three wheel speeds (equal spin inertias), and the slew's
+own body rate adds up to ``slew_wheel_fraction`` of the limit (max body inertia x max slew rate
+/ wheel spin inertia: 121 kg m^2 x 0.0524 rad/s / 0.0796 kg m^2 = 80 rad/s, 0.13 of 628 rad/s);
+the rule fires before that sum reaches the limit. STORAGE_HEADROOM: an image that does not fit
+is lost (the imager waits in vain until its window closes).
 
 The fallback is charge (``fallback = "charge"``) or the rule policy of
 :func:`interfaces.baselines.greedy_actions` (``"greedy"``), which only picks valid actions.
