@@ -225,12 +225,16 @@ def _chunk_progress(done: int, total: int) -> None:
 @_friendly
 def baselines_command(
     scenario: list[str] = typer.Option(None, "--scenario", help="preset or .toml (repeatable; default: the table's)"),
-    episodes: int = typer.Option(32, "--episodes", min=1),
+    episodes: int = typer.Option(32, "--episodes", help="episodes per row (>= 1)"),
     seed: int = typer.Option(0, "--seed"),
-    num_envs: int = typer.Option(16, "--num-envs", min=1),
+    num_envs: int = typer.Option(16, "--num-envs", help="parallel envs (>= 1)"),
     out: Path = typer.Option(Path("results/baselines"), "--out", help="writes baselines.json and baselines.md here"),
 ) -> None:
     """Every rule baseline without and with the flight supervisor: return, failures, duplicates, supervisor cost."""
+    number(episodes, "--episodes", ge=1, integer=True)
+    number(seed, "--seed", ge=0, integer=True)
+    number(num_envs, "--num-envs", ge=1, integer=True)
+    output_dir(out, "--out")
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from ground.experiments.baselines import TABLE_SCENARIOS, baseline_table, table_markdown
