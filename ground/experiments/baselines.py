@@ -11,6 +11,8 @@ picked again at once: the satellite charges for one decision); ``guard_steps`` c
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from sim.rollout import MAX_STEPS_PER_EPISODE
@@ -69,8 +71,11 @@ def play(scenario, policy: str, episodes: int, seed: int = 0, num_envs: int = 16
     }
 
 
-TABLE_SCENARIOS = ("cluster", "cluster-random", "cluster-limited-battery", "single",
-                   "ground/configs/scenarios/cluster-random-limited-battery.toml")
+STRESS_SCENARIO = str(Path(__file__).resolve().parents[1] / "configs" / "scenarios"
+                      / "cluster-random-limited-battery.toml")
+"""The cluster with the limited battery and every randomisation at once (a scenario file)."""
+
+TABLE_SCENARIOS = ("cluster", "cluster-random", "cluster-limited-battery", "single", STRESS_SCENARIO)
 """The scenarios of the committed baselines table (the last one a stress case: both hard factors)."""
 
 TABLE_COLUMNS = ("scenario", "policy", "supervisor", "episodes", "return_mean", "return_std", "failure_pct",
