@@ -235,7 +235,8 @@ def code_version() -> dict:
     ``source_sha1`` (all of sim/, interfaces/, ground/ except the experiments package).
     """
     import hashlib
-    import subprocess
+
+    from ground.rl.provenance import git_state
 
     root = Path(__file__).resolve().parents[2]
 
@@ -251,10 +252,6 @@ def code_version() -> dict:
     trainer = [p for p in trainer if "__pycache__" not in p.parts]
     everything = [p for sub in ("sim", "interfaces", "ground") for p in (root / sub).rglob("*.py")
                   if "experiments" not in p.parts and "__pycache__" not in p.parts]
-    try:
-        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
+    commit = (git_state(root) or {}).get("commit", "")
     return {"commit": commit, "source_sha1": tree_hash(everything), "sim_sha1": tree_hash(sim),
             "trainer_sha1": tree_hash([p for p in trainer if p.exists()])}
