@@ -11,6 +11,12 @@ capacity / limit. Example with every default::
     link_id = -1                  # signing link id of our stream; -1: sat_id
     peer_timeout_s = 10.0         # housekeeping stops to a peer silent for this long
     max_peers = 8                 # housekeeping destinations kept (most recent first)
+    max_clock_ahead_s = 60.0      # peer signing timestamps further ahead of our clock: refused
+    allow_any_address = false     # udpin:0.0.0.0 / udpin:[::] refused unless true
+    source_rate_hz = 5000.0       # datagrams/s admitted per source address (token bucket) ...
+    source_burst = 1000           # ... with this burst; the rest dropped before any parsing
+    total_rate_hz = 20000.0       # datagrams/s admitted from all sources together
+    max_sources = 256             # sources with a bucket of their own (least recent forgotten)
 
     [decision]
     policy_budget_s = 0.020       # policy.decide() slower than this: answer discarded (safe action);
@@ -21,6 +27,7 @@ capacity / limit. Example with every default::
     assembly_timeout_s = 0.5      # SAT_STATE whose snapshot stays incomplete this long: safe answer
     ack_timeout_s = 0.25          # TASK_COMMAND not acknowledged after this: re-send
     command_retries = 2           # re-sends before the command is given up (ACK_TIMEOUT event)
+    max_seq_jump = 65536          # decision_seq more than this ahead of the last answered: refused
 
     [supervisor]
     battery_rule = true
@@ -109,6 +116,19 @@ class LinkConfig:
     """A peer silent for this long gets no more HEARTBEAT/HEALTH/EVENT [s]."""
     max_peers: int = field(default=8, metadata=_range(1, 64))
     """At most this many housekeeping destinations (the most recently heard)."""
+    max_clock_ahead_s: float = field(default=60.0, metadata=_range(0.0, 86_400.0, low_open=True))
+    """A peer signing timestamp further ahead of our wall clock is refused [s] (60 s mirrors
+    MAVLink's one-minute window behind it; clocks of genuine peers agree far better)."""
+    allow_any_address: bool = False
+    """Allow ``udpin`` on a wildcard address (0.0.0.0, ::); off: bind the link's own address."""
+    source_rate_hz: float = field(default=5000.0, metadata=_range(0.0, 1e7, low_open=True))
+    """Datagrams per second admitted from one source address (10x a lockstep SITL's peak) [1/s]."""
+    source_burst: int = field(default=1000, metadata=_range(1, 1_000_000))
+    """Token-bucket depth per source [datagrams]."""
+    total_rate_hz: float = field(default=20000.0, metadata=_range(0.0, 1e7, low_open=True))
+    """Datagrams per second admitted from all sources together (spoofed-source floods) [1/s]."""
+    max_sources: int = field(default=256, metadata=_range(1, 65536))
+    """Sources with a bucket of their own; the least recently heard is forgotten first."""
 
 
 @dataclass(frozen=True)
@@ -122,6 +142,9 @@ class DecisionConfig:
     assembly_timeout_s: float = field(default=0.5, metadata=_range(0.0, low_open=True))
     ack_timeout_s: float = field(default=0.25, metadata=_range(0.0, low_open=True))
     command_retries: int = field(default=2, metadata=_range(0, 10))
+    max_seq_jump: int = field(default=65536, metadata=_range(1, (1 << 31) - 1))
+    """A decision_seq further than this ahead of the last answered is refused (``too_far_ahead``):
+    one forged or corrupt request cannot push the floor out of reach of the genuine sequence."""
 
 
 @dataclass(frozen=True)

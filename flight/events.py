@@ -99,6 +99,17 @@ class EventId(enum.IntEnum):
     """An unexpected exception was caught at the top of the loop (a bug: the loop carries on)."""
     GROUND_COMMAND = 70
     """Safe mode commanded on/off by the operator; arg = 1 enter, 0 leave."""
+    LINK_RESET = 71
+    """A ground EOMARL_LINK_RESET was applied (or refused); arg = its flags (-1: refused)."""
+    CLOCK_AHEAD = 64
+    """Our signing clock runs ahead of the wall clock by more than peers accept; arg = seconds."""
+    RATE_LIMITED = 65
+    """Datagrams dropped by admission before parsing; arg = drops so far (throttled)."""
+    STATE_FROM_BACKUP = 7
+    """The state file was unusable; resumed from its backup generation (sequence floor kept)."""
+    STATE_LOST = 8
+    """The state file and its backup were unusable or missing after a previous run: safe mode
+    (GROUND_COMMAND) until the ground releases it (fail safe)."""
 
 
 SEVERITY: dict[EventId, Severity] = {
@@ -130,6 +141,11 @@ SEVERITY: dict[EventId, Severity] = {
     EventId.SEND_FAILED: Severity.ERROR,
     EventId.INTERNAL_ERROR: Severity.ERROR,
     EventId.GROUND_COMMAND: Severity.NOTICE,
+    EventId.LINK_RESET: Severity.NOTICE,
+    EventId.CLOCK_AHEAD: Severity.WARNING,
+    EventId.RATE_LIMITED: Severity.WARNING,
+    EventId.STATE_FROM_BACKUP: Severity.WARNING,
+    EventId.STATE_LOST: Severity.CRITICAL,
 }
 """Severity of every event id."""
 

@@ -13,7 +13,7 @@ from flight.health import RuntimeCounters, heartbeat_message
 from flight.link import Peers
 from interfaces.mavlink import codec
 from interfaces.mavlink.dialect import Mode, SafeModeReason
-from interfaces.mavlink.errors import CodecError, LinkError
+from interfaces.mavlink.errors import LinkError, MavlinkError
 from interfaces.mavlink.signing import Address, MavLink2Endpoint
 
 
@@ -59,7 +59,7 @@ class Housekeeping:
         hb = heartbeat_message(mode, reason, started=started, stopping=stopping)
         try:
             data = self.endpoint.pack(hb) + self.endpoint.pack(codec.health_message(self._health()))
-        except (LinkError, CodecError) as exc:
+        except MavlinkError as exc:  # a field the wire cannot carry, an exhausted signing clock
             self.counters.internal_errors += 1
             if self.events is not None:
                 self.events.emit(EventId.INTERNAL_ERROR, f"housekeeping: {exc}"[:200])
@@ -70,7 +70,12 @@ class Housekeeping:
         """One EOMARL_EVENT to every active peer."""
         peers = self.peers.active(now)
         if peers:
-            self._send_all(self.endpoint.pack(codec.event_message(record)), peers)
+            try:
+                data = self.endpoint.pack(codec.event_message(record))
+            except MavlinkError:
+                self.counters.send_errors += 1
+                return
+            self._send_all(data, peers)
 
     def _send_all(self, data: bytes, peers: list[Address]) -> None:
         for addr in peers:

@@ -2,9 +2,13 @@
 
 Connection strings (the ``mavutil`` spelling)
     ``udpin:HOST:PORT``  bind HOST:PORT and answer whoever sends authenticated traffic
-    (the simulator). PORT 0 picks a free port; the bound address is printed at start.
-    ``udpout:HOST:PORT`` bind an ephemeral port and send to HOST:PORT (housekeeping starts
-    at once, so the peer learns our address from the first HEARTBEAT).
+    (the simulator). PORT 0 picks a free port; the bound address is printed at start. HOST
+    is the link's own address (127.0.0.1 for a local simulator): a wildcard (0.0.0.0, ::)
+    would expose the port on every network and is refused unless ``[link]
+    allow_any_address = true``.
+    ``udpout:HOST:PORT`` bind an ephemeral port on the local address that routes to HOST
+    and send to HOST:PORT (housekeeping starts at once, so the peer learns our address from
+    the first HEARTBEAT).
 
 Peers
     Every source address of an authenticated datagram becomes a peer. HEARTBEAT,
@@ -62,15 +66,43 @@ def parse_connection(text: str) -> Connection:
     return Connection(mode, host, port)
 
 
+WILDCARD_HOSTS = frozenset({"0.0.0.0", "::", "*", "0", "[::]"})
+"""Hosts that mean "every interface"."""
+
+
+def check_bind_address(conn: Connection, *, allow_any: bool) -> None:
+    """Refuse a ``udpin`` wildcard host unless ``allow_any`` (``[link] allow_any_address``).
+
+    Raises:
+        ConfigError: naming the wildcard and the fix.
+    """
+    if conn.mode == "udpin" and conn.host in WILDCARD_HOSTS and not allow_any:
+        raise ConfigError(
+            f"--connect {conn}: binding every interface ({conn.host}) exposes the link to any network; "
+            f"bind the link's own address (e.g. udpin:127.0.0.1:{conn.port}) or set [link] allow_any_address = true"
+        )
+
+
+def _local_address_towards(host: str, port: int) -> str:
+    """The local IPv4 address the kernel would send from to reach ``host`` (no packet is sent)."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.connect((host, port))
+        return str(probe.getsockname()[0])
+    finally:
+        probe.close()
+
+
 def open_socket(conn: Connection) -> socket.socket:
-    """A non-blocking UDP socket for ``conn`` (bound for udpin, ephemeral for udpout).
+    """A non-blocking UDP socket for ``conn`` (bound for udpin, ephemeral towards the peer for udpout).
 
     Raises:
         ConfigError: the address cannot be resolved or bound.
     """
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        sock.bind(conn.address if conn.mode == "udpin" else ("0.0.0.0", 0))
+        local = conn.address if conn.mode == "udpin" else (_local_address_towards(conn.host, conn.port), 0)
+        sock.bind(local)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
     except OSError as exc:
         sock.close()

@@ -21,6 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from flight.admission import Admission
 from flight.commanding import Commander
 from flight.config import FlightConfig
 from flight.decision import DecisionPolicy, PolicyHealth, PolicyReport, decide, describe_policy
@@ -31,7 +32,8 @@ from flight.housekeeping import Housekeeping
 from flight.intake import Alive, Intake, Ready, Refused, Repeat, Request, SafeAnswer, frame_rejected
 from flight.link import Peers
 from flight.modes import ModeManager
-from flight.persistence import Persistence
+from flight.persistence import Persistence, signing_state_path
+from flight.recovery import apply_link_reset, check_clock
 from flight.sequence import SequenceGuard
 from flight.service import ServiceLoop
 from flight.supervisor import Rule, Supervisor, Transition, Verdict
@@ -109,8 +111,8 @@ class FlightRuntime:
 
         state_path = state_file if state_file is not None else (cfg.files.state_file or None)
         log_path = event_log if event_log is not None else (cfg.files.event_log or None)
-        if signing_state_file is None and state_path is not None:
-            signing_state_file = Path(state_path).with_name(Path(state_path).name + ".signing")
+        if signing_state_file is None:
+            signing_state_file = signing_state_path(state_path)
         self.state_path = None if state_path is None else Path(state_path)
 
         self.events = EventLog(sat_id, cfg.events, path=log_path, to_bus=self._event_to_bus, monotonic=clock, wall=wall)
@@ -119,7 +121,9 @@ class FlightRuntime:
         self.endpoint = MavLink2Endpoint(
             key, src_system=self.system_id, src_component=self.component_id, link_id=self.link_id, sock=sock,
             clock=SigningClock(signing_state_file), on_reject=lambda rej: frame_rejected(self.events, rej),
+            max_clock_ahead_s=cfg.link.max_clock_ahead_s,
         )  # fmt: skip
+        self.admission = Admission(cfg.link, self._t_start)
         self.address: Address = sock.getsockname()
         self.peers = Peers(timeout_s=cfg.link.peer_timeout_s, max_peers=cfg.link.max_peers, fixed=fixed_peer)
         self.supervisor = Supervisor(self.spec, cfg.supervisor)
@@ -130,13 +134,16 @@ class FlightRuntime:
         self.on_decision = on_decision
 
         try:
-            self.persistence = Persistence(self.state_path, sat_id, fsync=cfg.files.fsync, wall=wall)
+            self.persistence = Persistence(
+                self.state_path, sat_id, fsync=cfg.files.fsync, wall=wall,
+                evidence=() if signing_state_file is None else (Path(signing_state_file),),
+            )
         except Exception:
             self.events.close()
             raise
         st = self.persistence.state
         self.store = self.persistence.store
-        self.sequence = SequenceGuard(st.last_decision_seq)
+        self.sequence = SequenceGuard(st.last_decision_seq, max_jump=cfg.decision.max_seq_jump)
         self._decisions_total = st.decisions_total
         self._boots = st.boots + 1
         self.modes = ModeManager(cfg.safe_mode, self.events, restore=self.persistence.restore_reasons)
@@ -157,7 +164,10 @@ class FlightRuntime:
         )  # fmt: skip
         self.housekeeping.events = self.events
         self.persistence.report(self.events)
+        check_clock(self.endpoint, cfg.link.max_clock_ahead_s, self.events)
 
+        self.shutdown_errors = 0
+        """Steps of :meth:`shutdown` that failed (the entry point exits 1 when any did)."""
         self._last_snapshot_t: float | None = None
         self._link_lost = False
         self._announce: list[Address | None] = []
@@ -219,6 +229,9 @@ class FlightRuntime:
             "events": self.events.counts,
             "state_writes": self.store.writes,
             "state_write_errors": self.store.write_errors,
+            "admission": {"admitted": self.admission.admitted, "dropped": self.admission.dropped,
+                          "dropped_by_source": dict(self.admission.dropped_by_source)},
+            "kernel_rx_timestamps": self.service.kernel_timestamps,
         }
 
     # ------------------------------------------------------------------ loop
@@ -267,6 +280,10 @@ class FlightRuntime:
     def handle_datagram(self, data: bytes, addr: Address, t_rx: float | None = None) -> None:
         """Process one received datagram (never raises)."""
         t_rx = self._clock() if t_rx is None else t_rx
+        if not self.admission.admit(addr, t_rx):  # before any parsing or cryptography
+            self.events.emit(EventId.RATE_LIMITED, f"rate limit: {self.admission.dropped} datagrams dropped",
+                             arg=min(self.admission.dropped, (1 << 31) - 1), source=f"{addr[0]}:{addr[1]}")  # fmt: skip
+            return
         self.events.hold()  # event I/O and mode announcements wait until the command is out
         try:
             msgs = self.endpoint.decode(data)
@@ -303,6 +320,11 @@ class FlightRuntime:
                 self._act(outcome, addr, t_rx)
         elif name == "EOMARL_COMMAND_ACK":
             self.commander.on_ack(msg, t_rx)
+        elif name == "EOMARL_LINK_RESET":
+            if apply_link_reset(msg, sat_id=self.sat_id, system_id=self.system_id, component_id=self.component_id,
+                                endpoint=self.endpoint, sequence=self.sequence, events=self.events):  # fmt: skip
+                self.persistence.dirty = True
+                self._announce.append(addr)
         elif name == "HEARTBEAT":
             pass  # the peer is alive; already recorded
         else:
@@ -436,6 +458,9 @@ class FlightRuntime:
             deadline_overruns=self.counters.deadline_overruns,
             commands_rejected=self.counters.commands_rejected,
             link=self.endpoint.counters,
+            rx_rate_limited=self.admission.dropped,
+            decision_latency_p99_s=self.decision_latency.percentile(99),
+            decision_latency_max_s=self.decision_latency.max,
         )
 
     def _event_to_bus(self, record: codec.EventRecord) -> None:
@@ -469,13 +494,25 @@ class FlightRuntime:
         )  # fmt: skip
 
     def shutdown(self) -> None:
-        """Final HEARTBEAT (MAV_STATE_POWEROFF), STOPPED event, state file, watchdog STOPPING=1."""
+        """Final HEARTBEAT (MAV_STATE_POWEROFF), state file, STOPPED event, STOPPING=1; always closes.
+
+        Each step is guarded: a failing one (a full disk, an exhausted signing clock) is
+        reported and the next one still runs, so a stop request always ends the process.
+        """
         if self._closed:
             return
-        self.watchdog.notify("STOPPING=1")
-        self.housekeeping.send(self.peers.active(self._clock()), stopping=True)
-        self._save_state()
-        self.events.emit(EventId.STOPPED, f"sat {self.sat_id} stopped", force=True, stats=self.stats())
+        steps = (
+            lambda: self.watchdog.notify("STOPPING=1"),
+            lambda: self.housekeeping.send(self.peers.active(self._clock()), stopping=True),
+            self._save_state,
+            lambda: self.events.emit(EventId.STOPPED, f"sat {self.sat_id} stopped", force=True, stats=self.stats()),
+        )
+        for step in steps:
+            try:
+                step()
+            except Exception as exc:  # noqa: BLE001 - shutdown must complete
+                self.shutdown_errors += 1
+                self._loop_error(exc, "shutdown")
         self.close()
 
     def close(self) -> None:

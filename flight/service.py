@@ -3,12 +3,20 @@
 It knows nothing of MAVLink: datagrams go to ``on_datagram``, operator safe-mode requests
 (queued from a signal handler or another thread) to ``on_operator``, and ``on_tick`` runs
 after every wake-up. No callback failure ever stops the loop (counted as an internal error).
+
+Receive time: on Linux the kernel stamps every datagram as it arrives (``SO_TIMESTAMPNS``),
+so the time a datagram waited in the socket queue (behind a flood, a slow decision, a
+scheduler pause) is part of the receive time handed on; elsewhere it is the time it was read.
 """
 
 from __future__ import annotations
 
+import platform
 import select
 import socket
+import struct
+import sys
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -16,6 +24,28 @@ from interfaces.mavlink.signing import Address
 
 _RECV_BATCH = 64
 _MAX_WAIT_S = 0.1
+_SO_TIMESTAMPNS = 35
+"""Linux asm-generic value (x86, arm, arm64, riscv); Python's socket module does not export it."""
+_CMSG_SPACE = socket.CMSG_SPACE(16)
+
+
+def enable_rx_timestamps(sock: socket.socket) -> bool:
+    """Ask the kernel to stamp received datagrams (Linux ``SO_TIMESTAMPNS``); False where unsupported."""
+    if not sys.platform.startswith("linux") or not platform.machine().startswith(("x86", "aarch64", "arm", "riscv")):
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+    except OSError:
+        return False
+    return True
+
+
+def _kernel_time(ancdata: list[tuple[int, int, bytes]]) -> float | None:
+    for level, kind, data in ancdata:
+        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS:
+            sec, nsec = struct.unpack("qq" if len(data) >= 16 else "ii", data[:16] if len(data) >= 16 else data[:8])
+            return sec + nsec * 1e-9
+    return None
 
 
 class ServiceLoop:
@@ -42,6 +72,8 @@ class ServiceLoop:
         self._on_datagram, self._on_operator, self._on_tick = on_datagram, on_operator, on_tick
         self._next_deadline, self._on_error = next_deadline, on_error
         self._stop = False
+        self.kernel_timestamps = enable_rx_timestamps(sock)
+        """True when receive times come from the kernel (queueing included)."""
         self._operator_requests: list[bool] = []
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
@@ -101,9 +133,13 @@ class ServiceLoop:
             pass
 
     def _receive(self) -> None:
+        stamped = self.kernel_timestamps
         for _ in range(_RECV_BATCH):
             try:
-                data, addr = self.sock.recvfrom(65535)
+                if stamped:
+                    data, ancdata, _, addr = self.sock.recvmsg(65535, _CMSG_SPACE)
+                else:
+                    data, addr = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 return
             except ConnectionRefusedError:
@@ -111,7 +147,12 @@ class ServiceLoop:
             except OSError as exc:
                 self._on_error(exc, "receive failed")
                 return
-            self._on_datagram(data, addr, self._clock())
+            t_rx = self._clock()
+            if stamped:
+                arrived = _kernel_time(ancdata)
+                if arrived is not None:  # queued for (now - arrival) on the wall clock
+                    t_rx -= min(max(0.0, time.time() - arrived), 60.0)
+            self._on_datagram(data, addr, t_rx)
 
     def _guarded(self, fn: Callable[..., None], *args: Any) -> None:
         try:

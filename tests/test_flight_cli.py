@@ -82,10 +82,9 @@ def test_flight_imports_no_torch_sim_ground_or_mavutil():
 
 
 def test_help_and_check(key_file, capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["--help"])
+    assert main(["--help"]) == 0
     out = capsys.readouterr().out
-    assert info.value.code == 0 and "--bundle" in out and "--connect" in out
+    assert "--bundle" in out and "--connect" in out
     assert main(["--rule-policy", "greedy", "--sat-id", "1", "--connect", "udpin:127.0.0.1:0", "--key",
                  str(key_file), "--check"]) == 0  # fmt: skip
     assert "check passed" in capsys.readouterr().err
@@ -111,7 +110,7 @@ def test_refusals_have_distinct_exit_codes(tmp_path, key_file, capsys):
             (["--rule-policy", "greedy", *base, "--config", str(bad_cfg)], 2, "unknown key(s) ['policy_budget']"),
             (["--rule-policy", "greedy", "--sat-id", "0", "--connect", "tcp:x:1", "--key", str(key_file)], 2,
              "udpin:HOST:PORT"),
-            (["--rule-policy", "greedy", *base[2:], "--sat-id", "300"], 2, "--sat-id must be in [0, 255]"),
+            (["--rule-policy", "greedy", *base[2:], "--sat-id", "300"], 2, "--sat-id: must be in [0, 255]"),
             (["--bundle", str(tmp_path / "nope"), *base], 3, "policy bundle refused"),
             (["--rule-policy", "greedy", *base, "--state-file", str(other_state)], 5, "belongs to satellite 3"),
             (["--rule-policy", "greedy", "--sat-id", "0", "--connect", f"udpin:127.0.0.1:{busy.getsockname()[1]}",

@@ -12,7 +12,7 @@ from flight.config import ConfigError, FlightConfig, config_from_dict, load_conf
 from flight.events import SEVERITY, EventId, EventLog
 from flight.health import LatencyWindow, Watchdog, custom_mode, decode_custom_mode, heartbeat_message
 from flight.link import Peers, parse_connection
-from flight.state import LastCommand, RuntimeState, StateStore
+from flight.state import LastCommand, RuntimeState, StateStore, fail_safe_state
 from interfaces.mavlink.dialect import Mode, SafeModeReason, Severity
 from interfaces.mavlink.generated import eomarl as mavlink
 
@@ -78,12 +78,51 @@ def test_state_round_trip_is_atomic_and_private(tmp_path):
 @pytest.mark.parametrize("content", [b"{not json", b"[]", b'{"format": "other"}', b"\xff\xfe",
                                      b'{"format": "eomarl-flight-state", "version": 1, "sat_id": 2, '
                                      b'"last_decision_seq": -4}'])  # fmt: skip
-def test_corrupt_state_is_moved_aside_not_fatal(tmp_path, content):
+def test_corrupt_state_without_backup_comes_back_in_safe_mode(tmp_path, content):
     path = tmp_path / "s.json"
     path.write_bytes(content)
     result = StateStore(path, 2).load()
-    assert not result.restored and result.state == RuntimeState(sat_id=2)
+    assert not result.restored and result.lost and result.state == fail_safe_state(2)
+    assert result.state.reasons == (SafeModeReason.GROUND_COMMAND,)  # only the ground releases it
     assert result.moved_aside is not None and result.moved_aside.read_bytes() == content and not path.exists()
+
+
+def _safe_state(seq: int) -> RuntimeState:
+    return RuntimeState(sat_id=2, last_decision_seq=seq, mode=Mode.SAFE, safe_mode_reason=SafeModeReason.LINK_LOSS,
+                        safe_mode_reasons=(SafeModeReason.GROUND_COMMAND, SafeModeReason.LINK_LOSS))  # fmt: skip
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "delete"])
+def test_damaged_state_resumes_from_backup_with_floor_and_safe_mode(tmp_path, damage):
+    path = tmp_path / "s.json"
+    store = StateStore(path, 2)
+    assert store.save(_safe_state(40)) and store.save(_safe_state(41))
+    assert RuntimeState.from_json(json.loads((tmp_path / "s.json.bak").read_text())).last_decision_seq == 40
+    if damage == "truncate":
+        path.write_bytes(path.read_bytes()[:30])
+    elif damage == "flip":  # valid JSON, wrong checksum: a silently altered field is caught
+        path.write_text(path.read_text().replace('"last_decision_seq":41', '"last_decision_seq":42'))
+    else:
+        path.unlink()
+    result = StateStore(path, 2).load()
+    assert result.restored and result.from_backup and not result.lost
+    assert result.state.last_decision_seq == 40 and result.state.reasons == _safe_state(0).safe_mode_reasons
+
+
+def test_missing_state_after_an_earlier_run_is_lost_not_fresh(tmp_path):
+    signing = tmp_path / "s.json.signing"
+    assert StateStore(tmp_path / "s.json", 2, evidence=[signing]).load().state == RuntimeState(sat_id=2)  # first boot
+    signing.write_text("{}")
+    result = StateStore(tmp_path / "s.json", 2, evidence=[signing]).load()
+    assert result.lost and result.state.mode == Mode.SAFE
+
+
+def test_read_only_load_changes_nothing(tmp_path):
+    path = tmp_path / "s.json"
+    path.write_bytes(b"{torn")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    result = StateStore(path, 2).load(read_only=True)
+    assert result.lost and result.moved_aside is None and sorted(p.name for p in tmp_path.iterdir()) == before
 
 
 def test_state_save_failure_is_counted_not_raised(tmp_path):

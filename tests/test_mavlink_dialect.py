@@ -70,10 +70,15 @@ SAMPLES: dict[str, dict[str, object]] = {
         rx_replay=6,
         rx_malformed=7,
         rx_unknown_id=8,
+        rx_future=9,
+        rx_rate_limited=123456,
+        decision_latency_p99_us=812,
+        decision_latency_max_us=4_000_000,
     ),
     "EOMARL_EVENT": dict(
         sat_id=7, event_id=513, severity=4, mission_time_s=987654.25, arg=-42, text=b"command rejected: stale"
     ),
+    "EOMARL_LINK_RESET": dict(target_system=3, target_component=191, sat_id=7, flags=3, decision_seq_floor=41),
     "HEARTBEAT": dict(type=0, autopilot=8, base_mode=0, custom_mode=0, system_status=4, mavlink_version=3),
 }
 

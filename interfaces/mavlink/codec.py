@@ -670,6 +670,11 @@ class HealthReport:
     commands_rejected: int = 0
     link: LinkCounters = field(default_factory=LinkCounters)
     """Receive counters of the endpoint (``sent`` is not transmitted)."""
+    rx_rate_limited: int = 0
+    """Datagrams dropped by the per-source rate limit before any parsing."""
+    decision_latency_p99_s: float = 0.0
+    """Kernel receive time of the snapshot datagram -> command handed to the socket, p99 [s]."""
+    decision_latency_max_s: float = 0.0
 
 
 def health_message(report: HealthReport) -> mavlink.MAVLink_eomarl_health_message:
@@ -699,6 +704,10 @@ def health_message(report: HealthReport) -> mavlink.MAVLink_eomarl_health_messag
         rx["rx_replay"],
         rx["rx_malformed"],
         rx["rx_unknown_id"],
+        rx_future=rx["rx_future"],
+        rx_rate_limited=_int("rx_rate_limited", report.rx_rate_limited, 0, 1 << 63) % _U32,
+        decision_latency_p99_us=_us("decision_latency_p99_s", report.decision_latency_p99_s),
+        decision_latency_max_us=_us("decision_latency_max_s", report.decision_latency_max_s),
     )
 
 
@@ -729,7 +738,11 @@ def parse_health(msg: mavlink.MAVLink_message) -> HealthReport:
             replay=int(msg.rx_replay),
             malformed=int(msg.rx_malformed),
             unknown_id=int(msg.rx_unknown_id),
+            future=int(msg.rx_future),
         ),
+        rx_rate_limited=int(msg.rx_rate_limited),
+        decision_latency_p99_s=msg.decision_latency_p99_us * 1e-6,
+        decision_latency_max_s=msg.decision_latency_max_us * 1e-6,
     )
 
 

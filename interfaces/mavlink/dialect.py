@@ -28,6 +28,7 @@ MSG_ID_TASK_COMMAND = mavlink.MAVLINK_MSG_ID_EOMARL_TASK_COMMAND
 MSG_ID_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_EOMARL_COMMAND_ACK
 MSG_ID_HEALTH = mavlink.MAVLINK_MSG_ID_EOMARL_HEALTH
 MSG_ID_EVENT = mavlink.MAVLINK_MSG_ID_EOMARL_EVENT
+MSG_ID_LINK_RESET = mavlink.MAVLINK_MSG_ID_EOMARL_LINK_RESET
 
 MAX_SLOTS = 4
 """Opportunity slots an EOMARL_OPPORTUNITIES message can carry (the paper's K = 4)."""
@@ -104,12 +105,21 @@ class Severity(enum.IntEnum):
     DEBUG = mavlink.EOMARL_SEVERITY_DEBUG
 
 
-DIALECT_ENUMS: dict[str, type[enum.IntEnum]] = {
+class LinkResetFlags(enum.IntFlag):
+    """EOMARL_LINK_RESET_FLAGS: what an EOMARL_LINK_RESET resets (a bitmask)."""
+
+    SIGNING = mavlink.EOMARL_LINK_RESET_FLAGS_SIGNING
+    SEQUENCE = mavlink.EOMARL_LINK_RESET_FLAGS_SEQUENCE
+    SEQUENCE_CLEAR = mavlink.EOMARL_LINK_RESET_FLAGS_SEQUENCE_CLEAR
+
+
+DIALECT_ENUMS: dict[str, type[enum.IntEnum] | type[enum.IntFlag]] = {
     "EOMARL_MODE": Mode,
     "EOMARL_ACTION": WireAction,
     "EOMARL_COMMAND_RESULT": CommandResult,
     "EOMARL_REJECT_REASON": RejectReason,
     "EOMARL_SAFE_MODE_REASON": SafeModeReason,
     "EOMARL_SEVERITY": Severity,
+    "EOMARL_LINK_RESET_FLAGS": LinkResetFlags,
 }
 """XML enum name -> the Python enum that mirrors it."""

@@ -158,6 +158,18 @@ Includes a pinned copy of upstream minimal.xml (HEARTBEAT) from pymavlink 2.4.50
         <description>Debug-level message.</description>
       </entry>
     </enum>
+    <enum name="EOMARL_LINK_RESET_FLAGS" bitmask="true">
+      <description>What an EOMARL_LINK_RESET resets.</description>
+      <entry value="1" name="EOMARL_LINK_RESET_FLAGS_SIGNING">
+        <description>Forget every peer signing stream and re-base the receiver's own signing clock on its wall clock (recovers a stream whose timestamps ran ahead).</description>
+      </entry>
+      <entry value="2" name="EOMARL_LINK_RESET_FLAGS_SEQUENCE">
+        <description>Set the floor of answered decisions to decision_seq_floor (the next request must be newer), or clear it with SEQUENCE_CLEAR.</description>
+      </entry>
+      <entry value="4" name="EOMARL_LINK_RESET_FLAGS_SEQUENCE_CLEAR">
+        <description>With SEQUENCE: no floor, the next decision_seq of any value is answered.</description>
+      </entry>
+    </enum>
   </enums>
   <messages>
     <message id="61500" name="EOMARL_SAT_STATE">
@@ -235,6 +247,11 @@ Includes a pinned copy of upstream minimal.xml (HEARTBEAT) from pymavlink 2.4.50
       <field type="uint32_t" name="rx_replay">Frames rejected because their signing timestamp was old (replay).</field>
       <field type="uint32_t" name="rx_malformed">Frames rejected as malformed (bad CRC, bad length, garbage).</field>
       <field type="uint32_t" name="rx_unknown_id">Frames rejected because their message id is not in this dialect.</field>
+      <extensions/>
+      <field type="uint32_t" name="rx_future">Frames rejected because their signing timestamp was further ahead of the receiver's clock than allowed.</field>
+      <field type="uint32_t" name="rx_rate_limited">Datagrams dropped by the per-source rate limit before any parsing or cryptography.</field>
+      <field type="uint32_t" name="decision_latency_p99_us" units="us">99th-percentile decision latency over the reporting window, from the kernel's receive time of the snapshot datagram to the command handed to the socket [us] (includes time queued in the socket).</field>
+      <field type="uint32_t" name="decision_latency_max_us" units="us">Largest decision latency since start, same definition [us].</field>
     </message>
     <message id="61507" name="EOMARL_EVENT">
       <description>An event (like STATUSTEXT, with an id): every command rejection, mode change and fault produces one.</description>
@@ -244,6 +261,14 @@ Includes a pinned copy of upstream minimal.xml (HEARTBEAT) from pymavlink 2.4.50
       <field type="double" name="mission_time_s" units="s">Mission time of the event [s].</field>
       <field type="int32_t" name="arg">Event-specific argument (0 when unused).</field>
       <field type="char[50]" name="text">Short human-readable ASCII text, NUL-terminated if shorter than 50 bytes (pymavlink decodes it as ASCII).</field>
+    </message>
+    <message id="61508" name="EOMARL_LINK_RESET">
+      <description>Ground-authorised recovery of a link: signed like every frame, fresh, and addressed to one satellite's runtime. Answered by an EOMARL_EVENT (LINK_RESET) and a HEARTBEAT.</description>
+      <field type="uint8_t" name="target_system">MAVLink system id of the satellite's runtime.</field>
+      <field type="uint8_t" name="target_component">MAVLink component id of the satellite's runtime.</field>
+      <field type="uint8_t" name="sat_id">Satellite index in the constellation (0-based).</field>
+      <field type="uint8_t" name="flags" enum="EOMARL_LINK_RESET_FLAGS" display="bitmask">What to reset.</field>
+      <field type="uint32_t" name="decision_seq_floor">New last answered decision_seq (with SEQUENCE, without SEQUENCE_CLEAR).</field>
     </message>
   </messages>
 </mavlink>

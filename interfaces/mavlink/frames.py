@@ -29,6 +29,9 @@ class FrameRejection(enum.Enum):
     REPLAY = "replay"
     """Valid signature, but the timestamp is not newer than the stream's last, a new stream is
     stale, or the frame claims our own system and component id (reflected back at us)."""
+    FUTURE = "future"
+    """Valid signature, but the timestamp is further ahead of our wall clock than the link allows
+    (never recorded: one such frame must not block the genuine stream or our own clock)."""
     MALFORMED = "malformed"
     """Not a frame: garbage prefix, bad CRC, bad flags or length, truncated frame."""
     UNKNOWN_ID = "unknown_id"
@@ -59,11 +62,12 @@ class LinkCounters:
     replay: int = 0
     malformed: int = 0
     unknown_id: int = 0
+    future: int = 0
 
     @property
     def rejected(self) -> int:
         """All dropped frames."""
-        return self.unsigned + self.bad_signature + self.replay + self.malformed + self.unknown_id
+        return self.unsigned + self.bad_signature + self.replay + self.malformed + self.unknown_id + self.future
 
     def health_fields(self) -> dict[str, int]:
         """The ``rx_*`` fields of EOMARL_HEALTH (each modulo 2^32)."""
@@ -87,12 +91,39 @@ def is_signed_v2(frame: bytes) -> bool:
     )
 
 
-class StrictMAVLink(mavlink.MAVLink):
-    """The generated MAVLink parser with a signature check that verifies before it records anything."""
+def frame_timestamp(frame: bytes | bytearray) -> int:
+    """The signing timestamp of a signed MAVLink 2 frame [10 us since 2015-01-01]."""
+    return int.from_bytes(bytes(frame[-12:-6]), "little")
 
-    def __init__(self, *args: object, reference_timestamp: Callable[[], int], **kwargs: object) -> None:
+
+class StrictMAVLink(mavlink.MAVLink):
+    """The generated MAVLink parser with a signature check that verifies before it records anything.
+
+    A frame is accepted when its signature verifies, it does not claim our own ids, and its
+    timestamp is newer than its stream's last one; a stream never seen before must lie within
+    ``NEW_STREAM_WINDOW`` behind the wall clock. Every timestamp must lie at most ``max_ahead``
+    ahead of the wall clock. Received timestamps never move our own signing clock (MAVLink
+    suggests it for systems without a clock; we have one), so no peer frame can exhaust or
+    persist our timestamp space.
+
+    Args:
+        wall_timestamp: the wall clock as a signing timestamp [10 us].
+        max_ahead: how far ahead of it a peer timestamp may be [10 us].
+        max_streams: streams remembered (the oldest is forgotten first).
+    """
+
+    def __init__(
+        self, *args: object, wall_timestamp: Callable[[], int], max_ahead: int, max_streams: int = 256,
+        **kwargs: object,
+    ) -> None:  # fmt: skip
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
-        self._reference_timestamp = reference_timestamp
+        self._wall_timestamp = wall_timestamp
+        self.max_ahead = int(max_ahead)
+        self.max_streams = int(max_streams)
+
+    def too_far_ahead(self, frame: bytes | bytearray) -> bool:
+        """True when the frame's timestamp is beyond the allowed window ahead of our wall clock."""
+        return frame_timestamp(frame) > self._wall_timestamp() + self.max_ahead
 
     def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:  # noqa: N803
         key = self.signing.secret_key
@@ -101,14 +132,20 @@ class StrictMAVLink(mavlink.MAVLink):
         if (srcSystem, srcComponent) == (self.srcSystem, self.srcComponent):
             return False  # our own frame reflected back at us (both ends share the key)
         link_id = msgbuf[-13]
-        timestamp = int.from_bytes(msgbuf[-12:-6], "little")
+        timestamp = frame_timestamp(msgbuf)
+        wall = self._wall_timestamp()
+        if timestamp > wall + self.max_ahead:
+            return False
         stream = (link_id, srcSystem, srcComponent)
-        last = self.signing.stream_timestamps.get(stream)
+        streams = self.signing.stream_timestamps
+        last = streams.get(stream)
         if last is not None:
             if timestamp <= last:
                 return False
-        elif timestamp + NEW_STREAM_WINDOW < max(self.signing.timestamp, self._reference_timestamp()):
+            del streams[stream]  # re-inserted below: dict order = recency
+        elif timestamp + NEW_STREAM_WINDOW < wall:
             return False
-        self.signing.stream_timestamps[stream] = timestamp
-        self.signing.timestamp = max(self.signing.timestamp, timestamp)
+        streams[stream] = timestamp
+        while len(streams) > self.max_streams:
+            del streams[next(iter(streams))]
         return True

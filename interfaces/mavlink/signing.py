@@ -38,6 +38,7 @@ from interfaces.mavlink.frames import (
     LinkCounters,
     Rejection,
     StrictMAVLink,
+    frame_timestamp,
     header_ids,
     is_signed_v2,
 )
@@ -61,13 +62,19 @@ from interfaces.mavlink.signing_clock import (
 )
 
 __all__ = [
-    "KEY_BYTES", "MAX_TIMESTAMP", "NEW_STREAM_WINDOW", "SIGNATURE_BLOCK_BYTES", "SIGNING_EPOCH_UNIX_S",
+    "DEFAULT_MAX_CLOCK_AHEAD_S", "KEY_BYTES", "MAX_TIMESTAMP", "NEW_STREAM_WINDOW", "SIGNATURE_BLOCK_BYTES",
+    "SIGNING_EPOCH_UNIX_S",
     "TIMESTAMP_UNITS_PER_S", "Address", "FrameRejection", "LinkCounters", "MavLink2Endpoint", "Rejection",
     "SigningClock", "key_from_passphrase", "load_key", "make_link", "parse_key", "signature_valid", "udp_socket",
     "validate_key", "wall_timestamp", "write_key_file",
 ]  # fmt: skip
 
 _MAX_UDP_PAYLOAD = 65507
+DEFAULT_MAX_CLOCK_AHEAD_S = 60.0
+"""How far ahead of our wall clock a peer's signing timestamp may be [s]: the mirror image of
+MAVLink's one-minute window for new streams behind it. NTP-synchronised computers agree to
+milliseconds and a free-running crystal drifts about 1 s per day, so a genuine peer is never
+refused, while a frame from further ahead could otherwise block its stream for that long."""
 
 Address = tuple[str, int]
 """A UDP address ``(host, port)``."""
@@ -108,6 +115,8 @@ class MavLink2Endpoint:
         clock: signing timestamp source (default: an unpersisted :class:`SigningClock`).
         on_reject: called with every :class:`Rejection` (e.g. to raise an EOMARL_EVENT).
         history: how many recent rejections :attr:`rejections` keeps.
+        max_clock_ahead_s: a received signing timestamp further than this ahead of our wall
+            clock is refused (:attr:`FrameRejection.FUTURE`) [s].
 
     Raises:
         SigningError: bad key.
@@ -126,8 +135,11 @@ class MavLink2Endpoint:
         clock: SigningClock | None = None,
         on_reject: Callable[[Rejection], None] | None = None,
         history: int = 64,
+        max_clock_ahead_s: float = DEFAULT_MAX_CLOCK_AHEAD_S,
     ) -> None:
         key = validate_key(key)
+        if not (isinstance(max_clock_ahead_s, (int, float)) and 0 < max_clock_ahead_s <= 86_400):
+            raise LinkError(f"max_clock_ahead_s must be in (0, 86400] s, got {max_clock_ahead_s!r}")
         _check_u8("src_system", src_system, low=1)
         _check_u8("src_component", src_component)
         _check_u8("link_id", link_id)
@@ -137,8 +149,9 @@ class MavLink2Endpoint:
             )
         self._clock = clock if clock is not None else SigningClock()
         self._mav = StrictMAVLink(
-            _NoDirectWrites(), src_system, src_component, reference_timestamp=self._clock.peek
-        )
+            _NoDirectWrites(), src_system, src_component, wall_timestamp=self._clock.wall,
+            max_ahead=int(max_clock_ahead_s * TIMESTAMP_UNITS_PER_S),
+        )  # fmt: skip
         self._mav.robust_parsing = True
         sig = self._mav.signing
         sig.secret_key = key
@@ -186,6 +199,23 @@ class MavLink2Endpoint:
         """The most recent rejections, oldest first."""
         with self._lock:
             return tuple(self._rejections)
+
+    def reset_signing(self) -> int:
+        """Forget every peer stream and re-base our signing clock on the wall clock.
+
+        Returns how many peer streams were forgotten. The ground's recovery of a link whose
+        timestamps ran ahead (EOMARL_LINK_RESET): afterwards any peer within the windows is
+        accepted again and our own frames carry wall-clock timestamps.
+
+        Raises:
+            SigningError: the re-based clock cannot be persisted.
+        """
+        with self._lock:
+            n = len(self._mav.signing.stream_timestamps)
+            self._mav.signing.stream_timestamps.clear()
+            self._clock.rebase()
+            self._mav.signing.timestamp = 0
+            return n
 
     def fileno(self) -> int:
         """The socket's file descriptor (for ``select``/``selectors``)."""
@@ -356,6 +386,10 @@ class MavLink2Endpoint:
                     if ids[1:] == (self._mav.srcSystem, self._mav.srcComponent):
                         detail = "reflected frame: it claims our own system and component id"
                         return Rejection(FrameRejection.REPLAY, detail, len(frame), *ids)
+                    if self._mav.too_far_ahead(frame):
+                        ahead = (frame_timestamp(frame) - self._clock.wall()) / TIMESTAMP_UNITS_PER_S
+                        detail = f"signing timestamp {ahead:.1f} s ahead of our clock"
+                        return Rejection(FrameRejection.FUTURE, detail, len(frame), *ids)
                     return Rejection(
                         FrameRejection.REPLAY, "signing timestamp is not fresh", len(frame), *ids
                     )

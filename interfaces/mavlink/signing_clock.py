@@ -104,6 +104,27 @@ class SigningClock:
             self._next = ts + 1
             return ts
 
+    def ahead_s(self) -> float:
+        """How far the next timestamp is ahead of the wall clock [s] (0 when it follows it)."""
+        return max(0, self._next - self.wall()) / TIMESTAMP_UNITS_PER_S
+
+    def rebase(self) -> None:
+        """Follow the wall clock again from now, even if timestamps ran ahead of it (a ground reset).
+
+        Timestamps between the wall clock and the old value may be handed out again: the
+        peers must forget our stream too (they get the same reset).
+
+        Raises:
+            SigningError: the new reservation cannot be persisted.
+        """
+        with self._lock:
+            wall = self.wall()
+            if self._state_path is not None:
+                reserved = min(wall + self._reserve, MAX_TIMESTAMP)
+                self._write_state(self._state_path, reserved)
+                self._reserved = reserved
+            self._next = wall
+
     @staticmethod
     def _read_state(path: Path) -> int:
         try:

@@ -472,6 +472,18 @@ enums["EOMARL_SEVERITY"][7] = EnumEntry("EOMARL_SEVERITY_DEBUG", """Debug-level 
 EOMARL_SEVERITY_ENUM_END = 8
 enums["EOMARL_SEVERITY"][8] = EnumEntry("EOMARL_SEVERITY_ENUM_END", """""")
 
+# EOMARL_LINK_RESET_FLAGS
+enums["EOMARL_LINK_RESET_FLAGS"] = Enum()
+enums["EOMARL_LINK_RESET_FLAGS"].bitmask = True
+EOMARL_LINK_RESET_FLAGS_SIGNING = 1
+enums["EOMARL_LINK_RESET_FLAGS"][1] = EnumEntry("EOMARL_LINK_RESET_FLAGS_SIGNING", """Forget every peer signing stream and re-base the receiver's own signing clock on its wall clock (recovers a stream whose timestamps ran ahead).""")
+EOMARL_LINK_RESET_FLAGS_SEQUENCE = 2
+enums["EOMARL_LINK_RESET_FLAGS"][2] = EnumEntry("EOMARL_LINK_RESET_FLAGS_SEQUENCE", """Set the floor of answered decisions to decision_seq_floor (the next request must be newer), or clear it with SEQUENCE_CLEAR.""")
+EOMARL_LINK_RESET_FLAGS_SEQUENCE_CLEAR = 4
+enums["EOMARL_LINK_RESET_FLAGS"][4] = EnumEntry("EOMARL_LINK_RESET_FLAGS_SEQUENCE_CLEAR", """With SEQUENCE: no floor, the next decision_seq of any value is answered.""")
+EOMARL_LINK_RESET_FLAGS_ENUM_END = 5
+enums["EOMARL_LINK_RESET_FLAGS"][5] = EnumEntry("EOMARL_LINK_RESET_FLAGS_ENUM_END", """""")
+
 # MAV_AUTOPILOT
 enums["MAV_AUTOPILOT"] = Enum()
 enums["MAV_AUTOPILOT"].bitmask = False
@@ -981,6 +993,7 @@ MAVLINK_MSG_ID_EOMARL_TASK_COMMAND = 61504
 MAVLINK_MSG_ID_EOMARL_COMMAND_ACK = 61505
 MAVLINK_MSG_ID_EOMARL_HEALTH = 61506
 MAVLINK_MSG_ID_EOMARL_EVENT = 61507
+MAVLINK_MSG_ID_EOMARL_LINK_RESET = 61508
 MAVLINK_MSG_ID_HEARTBEAT = 0
 
 
@@ -1256,22 +1269,22 @@ class MAVLink_eomarl_health_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_EOMARL_HEALTH
     msgname = "EOMARL_HEALTH"
-    fieldnames = ["sat_id", "mode", "safe_mode_reason", "uptime_s", "policy_latency_last_us", "policy_latency_p50_us", "policy_latency_p99_us", "decisions", "overrides", "deadline_overruns", "commands_rejected", "rx_accepted", "rx_unsigned", "rx_bad_signature", "rx_replay", "rx_malformed", "rx_unknown_id"]
-    ordered_fieldnames = ["uptime_s", "policy_latency_last_us", "policy_latency_p50_us", "policy_latency_p99_us", "decisions", "overrides", "deadline_overruns", "commands_rejected", "rx_accepted", "rx_unsigned", "rx_bad_signature", "rx_replay", "rx_malformed", "rx_unknown_id", "sat_id", "mode", "safe_mode_reason"]
-    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "double", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t"]
+    fieldnames = ["sat_id", "mode", "safe_mode_reason", "uptime_s", "policy_latency_last_us", "policy_latency_p50_us", "policy_latency_p99_us", "decisions", "overrides", "deadline_overruns", "commands_rejected", "rx_accepted", "rx_unsigned", "rx_bad_signature", "rx_replay", "rx_malformed", "rx_unknown_id", "rx_future", "rx_rate_limited", "decision_latency_p99_us", "decision_latency_max_us"]
+    ordered_fieldnames = ["uptime_s", "policy_latency_last_us", "policy_latency_p50_us", "policy_latency_p99_us", "decisions", "overrides", "deadline_overruns", "commands_rejected", "rx_accepted", "rx_unsigned", "rx_bad_signature", "rx_replay", "rx_malformed", "rx_unknown_id", "sat_id", "mode", "safe_mode_reason", "rx_future", "rx_rate_limited", "decision_latency_p99_us", "decision_latency_max_us"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "double", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {"mode": "EOMARL_MODE", "safe_mode_reason": "EOMARL_SAFE_MODE_REASON"}
-    fieldunits_by_name: Dict[str, str] = {"uptime_s": "s", "policy_latency_last_us": "us", "policy_latency_p50_us": "us", "policy_latency_p99_us": "us"}
-    native_format = bytearray(b"<dIIIIIIIIIIIIIBBB")
-    orders = [14, 15, 16, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    fieldunits_by_name: Dict[str, str] = {"uptime_s": "s", "policy_latency_last_us": "us", "policy_latency_p50_us": "us", "policy_latency_p99_us": "us", "decision_latency_p99_us": "us", "decision_latency_max_us": "us"}
+    native_format = bytearray(b"<dIIIIIIIIIIIIIBBBIIII")
+    orders = [14, 15, 16, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 17, 18, 19, 20]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 80
-    unpacker = struct.Struct("<dIIIIIIIIIIIIIBBB")
+    unpacker = struct.Struct("<dIIIIIIIIIIIIIBBBIIII")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, sat_id: int, mode: int, safe_mode_reason: int, uptime_s: float, policy_latency_last_us: int, policy_latency_p50_us: int, policy_latency_p99_us: int, decisions: int, overrides: int, deadline_overruns: int, commands_rejected: int, rx_accepted: int, rx_unsigned: int, rx_bad_signature: int, rx_replay: int, rx_malformed: int, rx_unknown_id: int):
+    def __init__(self, sat_id: int, mode: int, safe_mode_reason: int, uptime_s: float, policy_latency_last_us: int, policy_latency_p50_us: int, policy_latency_p99_us: int, decisions: int, overrides: int, deadline_overruns: int, commands_rejected: int, rx_accepted: int, rx_unsigned: int, rx_bad_signature: int, rx_replay: int, rx_malformed: int, rx_unknown_id: int, rx_future: int = 0, rx_rate_limited: int = 0, decision_latency_p99_us: int = 0, decision_latency_max_us: int = 0):
         MAVLink_message.__init__(self, MAVLink_eomarl_health_message.id, MAVLink_eomarl_health_message.msgname)
         self._fieldnames = MAVLink_eomarl_health_message.fieldnames
         self._instance_field = MAVLink_eomarl_health_message.instance_field
@@ -1293,9 +1306,13 @@ class MAVLink_eomarl_health_message(MAVLink_message):
         self.rx_replay = rx_replay
         self.rx_malformed = rx_malformed
         self.rx_unknown_id = rx_unknown_id
+        self.rx_future = rx_future
+        self.rx_rate_limited = rx_rate_limited
+        self.decision_latency_p99_us = decision_latency_p99_us
+        self.decision_latency_max_us = decision_latency_max_us
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.uptime_s, self.policy_latency_last_us, self.policy_latency_p50_us, self.policy_latency_p99_us, self.decisions, self.overrides, self.deadline_overruns, self.commands_rejected, self.rx_accepted, self.rx_unsigned, self.rx_bad_signature, self.rx_replay, self.rx_malformed, self.rx_unknown_id, self.sat_id, self.mode, self.safe_mode_reason), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.uptime_s, self.policy_latency_last_us, self.policy_latency_p50_us, self.policy_latency_p99_us, self.decisions, self.overrides, self.deadline_overruns, self.commands_rejected, self.rx_accepted, self.rx_unsigned, self.rx_bad_signature, self.rx_replay, self.rx_malformed, self.rx_unknown_id, self.sat_id, self.mode, self.safe_mode_reason, self.rx_future, self.rx_rate_limited, self.decision_latency_p99_us, self.decision_latency_max_us), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -1346,6 +1363,50 @@ class MAVLink_eomarl_event_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_eomarl_event_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_eomarl_link_reset_message(MAVLink_message):
+    """
+    Ground-authorised recovery of a link: signed like every frame,
+    fresh, and addressed to one satellite's runtime. Answered by an
+    EOMARL_EVENT (LINK_RESET) and a HEARTBEAT.
+    """
+
+    id = MAVLINK_MSG_ID_EOMARL_LINK_RESET
+    msgname = "EOMARL_LINK_RESET"
+    fieldnames = ["target_system", "target_component", "sat_id", "flags", "decision_seq_floor"]
+    ordered_fieldnames = ["decision_seq_floor", "target_system", "target_component", "sat_id", "flags"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint8_t", "uint8_t", "uint32_t"]
+    fielddisplays_by_name: Dict[str, str] = {"flags": "bitmask"}
+    fieldenums_by_name: Dict[str, str] = {"flags": "EOMARL_LINK_RESET_FLAGS"}
+    fieldunits_by_name: Dict[str, str] = {}
+    native_format = bytearray(b"<IBBBB")
+    orders = [1, 2, 3, 4, 0]
+    lengths = [1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0]
+    crc_extra = 99
+    unpacker = struct.Struct("<IBBBB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, target_system: int, target_component: int, sat_id: int, flags: int, decision_seq_floor: int):
+        MAVLink_message.__init__(self, MAVLink_eomarl_link_reset_message.id, MAVLink_eomarl_link_reset_message.msgname)
+        self._fieldnames = MAVLink_eomarl_link_reset_message.fieldnames
+        self._instance_field = MAVLink_eomarl_link_reset_message.instance_field
+        self._instance_offset = MAVLink_eomarl_link_reset_message.instance_offset
+        self.target_system = target_system
+        self.target_component = target_component
+        self.sat_id = sat_id
+        self.flags = flags
+        self.decision_seq_floor = decision_seq_floor
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.decision_seq_floor, self.target_system, self.target_component, self.sat_id, self.flags), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_eomarl_link_reset_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_heartbeat_message(MAVLink_message):
@@ -1405,6 +1466,7 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_EOMARL_COMMAND_ACK: MAVLink_eomarl_command_ack_message,
     MAVLINK_MSG_ID_EOMARL_HEALTH: MAVLink_eomarl_health_message,
     MAVLINK_MSG_ID_EOMARL_EVENT: MAVLink_eomarl_event_message,
+    MAVLINK_MSG_ID_EOMARL_LINK_RESET: MAVLink_eomarl_link_reset_message,
     MAVLINK_MSG_ID_HEARTBEAT: MAVLink_heartbeat_message,
 }
 
@@ -1982,7 +2044,7 @@ class MAVLink(object):
         """
         self.send(self.eomarl_command_ack_encode(sat_id, decision_seq, result, reason, executed_action), force_mavlink1=force_mavlink1)
 
-    def eomarl_health_encode(self, sat_id: int, mode: int, safe_mode_reason: int, uptime_s: float, policy_latency_last_us: int, policy_latency_p50_us: int, policy_latency_p99_us: int, decisions: int, overrides: int, deadline_overruns: int, commands_rejected: int, rx_accepted: int, rx_unsigned: int, rx_bad_signature: int, rx_replay: int, rx_malformed: int, rx_unknown_id: int) -> MAVLink_eomarl_health_message:
+    def eomarl_health_encode(self, sat_id: int, mode: int, safe_mode_reason: int, uptime_s: float, policy_latency_last_us: int, policy_latency_p50_us: int, policy_latency_p99_us: int, decisions: int, overrides: int, deadline_overruns: int, commands_rejected: int, rx_accepted: int, rx_unsigned: int, rx_bad_signature: int, rx_replay: int, rx_malformed: int, rx_unknown_id: int, rx_future: int = 0, rx_rate_limited: int = 0, decision_latency_p99_us: int = 0, decision_latency_max_us: int = 0) -> MAVLink_eomarl_health_message:
         """
         Housekeeping of the autonomy runtime, sent at a fixed rate. Counters
         are cumulative since start and wrap at 2^32.
@@ -2004,11 +2066,15 @@ class MAVLink(object):
         rx_replay                 : Frames rejected because their signing timestamp was old (replay). (type:uint32_t)
         rx_malformed              : Frames rejected as malformed (bad CRC, bad length, garbage). (type:uint32_t)
         rx_unknown_id             : Frames rejected because their message id is not in this dialect. (type:uint32_t)
+        rx_future                 : Frames rejected because their signing timestamp was further ahead of the receiver's clock than allowed. (type:uint32_t)
+        rx_rate_limited           : Datagrams dropped by the per-source rate limit before any parsing or cryptography. (type:uint32_t)
+        decision_latency_p99_us        : 99th-percentile decision latency over the reporting window, from the kernel's receive time of the snapshot datagram to the command handed to the socket [us] (includes time queued in the socket). [us] (type:uint32_t)
+        decision_latency_max_us        : Largest decision latency since start, same definition [us]. [us] (type:uint32_t)
 
         """
-        return MAVLink_eomarl_health_message(sat_id, mode, safe_mode_reason, uptime_s, policy_latency_last_us, policy_latency_p50_us, policy_latency_p99_us, decisions, overrides, deadline_overruns, commands_rejected, rx_accepted, rx_unsigned, rx_bad_signature, rx_replay, rx_malformed, rx_unknown_id)
+        return MAVLink_eomarl_health_message(sat_id, mode, safe_mode_reason, uptime_s, policy_latency_last_us, policy_latency_p50_us, policy_latency_p99_us, decisions, overrides, deadline_overruns, commands_rejected, rx_accepted, rx_unsigned, rx_bad_signature, rx_replay, rx_malformed, rx_unknown_id, rx_future, rx_rate_limited, decision_latency_p99_us, decision_latency_max_us)
 
-    def eomarl_health_send(self, sat_id: int, mode: int, safe_mode_reason: int, uptime_s: float, policy_latency_last_us: int, policy_latency_p50_us: int, policy_latency_p99_us: int, decisions: int, overrides: int, deadline_overruns: int, commands_rejected: int, rx_accepted: int, rx_unsigned: int, rx_bad_signature: int, rx_replay: int, rx_malformed: int, rx_unknown_id: int, force_mavlink1: bool = False) -> None:
+    def eomarl_health_send(self, sat_id: int, mode: int, safe_mode_reason: int, uptime_s: float, policy_latency_last_us: int, policy_latency_p50_us: int, policy_latency_p99_us: int, decisions: int, overrides: int, deadline_overruns: int, commands_rejected: int, rx_accepted: int, rx_unsigned: int, rx_bad_signature: int, rx_replay: int, rx_malformed: int, rx_unknown_id: int, rx_future: int = 0, rx_rate_limited: int = 0, decision_latency_p99_us: int = 0, decision_latency_max_us: int = 0, force_mavlink1: bool = False) -> None:
         """
         Housekeeping of the autonomy runtime, sent at a fixed rate. Counters
         are cumulative since start and wrap at 2^32.
@@ -2030,9 +2096,13 @@ class MAVLink(object):
         rx_replay                 : Frames rejected because their signing timestamp was old (replay). (type:uint32_t)
         rx_malformed              : Frames rejected as malformed (bad CRC, bad length, garbage). (type:uint32_t)
         rx_unknown_id             : Frames rejected because their message id is not in this dialect. (type:uint32_t)
+        rx_future                 : Frames rejected because their signing timestamp was further ahead of the receiver's clock than allowed. (type:uint32_t)
+        rx_rate_limited           : Datagrams dropped by the per-source rate limit before any parsing or cryptography. (type:uint32_t)
+        decision_latency_p99_us        : 99th-percentile decision latency over the reporting window, from the kernel's receive time of the snapshot datagram to the command handed to the socket [us] (includes time queued in the socket). [us] (type:uint32_t)
+        decision_latency_max_us        : Largest decision latency since start, same definition [us]. [us] (type:uint32_t)
 
         """
-        self.send(self.eomarl_health_encode(sat_id, mode, safe_mode_reason, uptime_s, policy_latency_last_us, policy_latency_p50_us, policy_latency_p99_us, decisions, overrides, deadline_overruns, commands_rejected, rx_accepted, rx_unsigned, rx_bad_signature, rx_replay, rx_malformed, rx_unknown_id), force_mavlink1=force_mavlink1)
+        self.send(self.eomarl_health_encode(sat_id, mode, safe_mode_reason, uptime_s, policy_latency_last_us, policy_latency_p50_us, policy_latency_p99_us, decisions, overrides, deadline_overruns, commands_rejected, rx_accepted, rx_unsigned, rx_bad_signature, rx_replay, rx_malformed, rx_unknown_id, rx_future, rx_rate_limited, decision_latency_p99_us, decision_latency_max_us), force_mavlink1=force_mavlink1)
 
     def eomarl_event_encode(self, sat_id: int, event_id: int, severity: int, mission_time_s: float, arg: int, text: bytes) -> MAVLink_eomarl_event_message:
         """
@@ -2063,6 +2133,36 @@ class MAVLink(object):
 
         """
         self.send(self.eomarl_event_encode(sat_id, event_id, severity, mission_time_s, arg, text), force_mavlink1=force_mavlink1)
+
+    def eomarl_link_reset_encode(self, target_system: int, target_component: int, sat_id: int, flags: int, decision_seq_floor: int) -> MAVLink_eomarl_link_reset_message:
+        """
+        Ground-authorised recovery of a link: signed like every frame, fresh,
+        and addressed to one satellite's runtime. Answered by an
+        EOMARL_EVENT (LINK_RESET) and a HEARTBEAT.
+
+        target_system             : MAVLink system id of the satellite's runtime. (type:uint8_t)
+        target_component          : MAVLink component id of the satellite's runtime. (type:uint8_t)
+        sat_id                    : Satellite index in the constellation (0-based). (type:uint8_t)
+        flags                     : What to reset. (type:uint8_t, values:EOMARL_LINK_RESET_FLAGS)
+        decision_seq_floor        : New last answered decision_seq (with SEQUENCE, without SEQUENCE_CLEAR). (type:uint32_t)
+
+        """
+        return MAVLink_eomarl_link_reset_message(target_system, target_component, sat_id, flags, decision_seq_floor)
+
+    def eomarl_link_reset_send(self, target_system: int, target_component: int, sat_id: int, flags: int, decision_seq_floor: int, force_mavlink1: bool = False) -> None:
+        """
+        Ground-authorised recovery of a link: signed like every frame, fresh,
+        and addressed to one satellite's runtime. Answered by an
+        EOMARL_EVENT (LINK_RESET) and a HEARTBEAT.
+
+        target_system             : MAVLink system id of the satellite's runtime. (type:uint8_t)
+        target_component          : MAVLink component id of the satellite's runtime. (type:uint8_t)
+        sat_id                    : Satellite index in the constellation (0-based). (type:uint8_t)
+        flags                     : What to reset. (type:uint8_t, values:EOMARL_LINK_RESET_FLAGS)
+        decision_seq_floor        : New last answered decision_seq (with SEQUENCE, without SEQUENCE_CLEAR). (type:uint32_t)
+
+        """
+        self.send(self.eomarl_link_reset_encode(target_system, target_component, sat_id, flags, decision_seq_floor), force_mavlink1=force_mavlink1)
 
     def heartbeat_encode(self, type: int, autopilot: int, base_mode: int, custom_mode: int, system_status: int, mavlink_version: int = 3) -> MAVLink_heartbeat_message:
         """
