@@ -21,8 +21,9 @@ from collections.abc import Iterable
 import numpy as np
 
 from interfaces.mavlink import codec
-from interfaces.mavlink.dialect import CommandResult, Mode, RejectReason
+from interfaces.mavlink.dialect import CommandResult, LinkResetFlags, Mode, RejectReason
 from interfaces.mavlink.generated import eomarl as mavlink
+from interfaces.mavlink.link_reset import LinkReset, link_reset_message
 from interfaces.mavlink.signing import Address, MavLink2Endpoint, SigningClock, udp_socket
 from interfaces.telemetry import SatelliteTelemetry
 
@@ -213,6 +214,30 @@ class SimPeer:
         """Send a snapshot and wait for its command (ACKed when ``auto_ack``)."""
         self.send_snapshot(tel, decision_seq)
         return self.wait_command(decision_seq, timeout_s)
+
+    def link_reset(
+        self, *, signing: bool = False, floor: int | None = None, clear_floor: bool = False,
+        system_id: int | None = None, component_id: int = 191,
+    ) -> None:  # fmt: skip
+        """Send the ground's EOMARL_LINK_RESET to the runtime (see ``interfaces/mavlink/PROTOCOL.md``).
+
+        Args:
+            signing: forget the runtime's peer streams and re-base its signing clock on its wall
+                clock; this end forgets the runtime's stream too.
+            floor: set the runtime's floor of answered decisions to this decision_seq.
+            clear_floor: remove the floor (the next decision_seq of any value is answered).
+            system_id, component_id: the runtime's MAVLink ids (default ``sat_id + 1``, 191).
+        """
+        flags = LinkResetFlags(0)
+        if signing:
+            flags |= LinkResetFlags.SIGNING
+        if floor is not None or clear_floor:
+            flags |= LinkResetFlags.SEQUENCE | (LinkResetFlags.SEQUENCE_CLEAR if clear_floor else 0)
+        reset = LinkReset(self.sat_id, flags, 0 if floor is None else floor)
+        target = self.sat_id + 1 if system_id is None else system_id
+        self.endpoint.send(link_reset_message(reset, target_system=target, target_component=component_id))
+        if signing:
+            self.endpoint.mav.signing.stream_timestamps.clear()
 
     def close(self) -> None:
         self.sock.close()

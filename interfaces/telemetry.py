@@ -13,6 +13,20 @@ import numpy as np
 
 from interfaces.errors import TelemetryError
 
+MAX_BATTERY_CAPACITY_J = 1e10
+"""Largest plausible battery capacity [J] (2.8 MWh, ~10x the International Space Station's)."""
+MAX_STORAGE_CAPACITY_BITS = 1e16
+"""Largest plausible on-board storage [bit] (1.25 PB)."""
+MAX_WHEEL_SPEED_LIMIT_RAD_S = 1e4
+"""Largest plausible reaction-wheel failure speed [rad/s] (~95 000 rpm; flight wheels run below 10 000 rpm)."""
+WHEEL_OVERSPEED_FACTOR = 2.0
+"""A reported wheel speed beyond this multiple of its limit is a sensor or encoding fault (the
+simulator ends an episode at the limit; one step's overshoot stays far below twice it)."""
+MISSION_DURATION_RANGE_S = (1.0, 100 * 365.25 * 86400.0)
+"""A mission lasts between one second and a century [s]."""
+_CAPACITY_SLACK = 1e-9
+"""Relative rounding allowed above a capacity (charge or storage reported exactly full)."""
+
 
 @dataclass(frozen=True)
 class SatelliteTelemetry:
@@ -51,9 +65,11 @@ class SatelliteTelemetry:
     def validate(self) -> None:
         """Raise :class:`TelemetryError` naming the first field that is malformed or impossible.
 
-        Checks: no NaN anywhere, capacities and limits strictly positive, charge/storage
-        non-negative, priorities in [0, 1], opportunity windows not already closed and
-        ordered (open <= close), consistent shapes.
+        Checks: no NaN anywhere, capacities and limits strictly positive and within physical
+        ranges (``MAX_*``), charge/storage non-negative and not above their capacity, wheel
+        speeds within ``WHEEL_OVERSPEED_FACTOR`` x the limit, the mission duration within
+        ``MISSION_DURATION_RANGE_S``, priorities in [0, 1], opportunity windows not already
+        closed and ordered (open <= close), consistent shapes.
         """
         batch = np.shape(self.battery_charge_j)
         for f in fields(self):
@@ -72,6 +88,7 @@ class SatelliteTelemetry:
                 raise TelemetryError(f"telemetry field {name!r} must be finite and >= 0, got {v.min()!r}")
         if np.shape(self.wheel_speed_rad_s)[-1:] != (3,) or not np.isfinite(self.wheel_speed_rad_s).all():
             raise TelemetryError("telemetry field 'wheel_speed_rad_s' must be 3 finite speeds per satellite")
+        self._check_plausible()
         valid = self.target_valid
         prio = np.asarray(self.target_priority)
         if ((prio < 0) | (prio > 1))[valid].any():
@@ -86,3 +103,31 @@ class SatelliteTelemetry:
             raise TelemetryError("the ground-station window closes before it opens")
         if (np.asarray(self.eclipse_end_s) < np.asarray(self.eclipse_start_s)).any():
             raise TelemetryError("the eclipse window ends before it starts")
+
+    def _check_plausible(self) -> None:
+        """Finite values that no satellite can report (a sensor, encoding or injection fault)."""
+        for name, high, unit in (("battery_capacity_j", MAX_BATTERY_CAPACITY_J, "J"),
+                                 ("storage_capacity_bits", MAX_STORAGE_CAPACITY_BITS, "bit"),
+                                 ("wheel_speed_limit_rad_s", MAX_WHEEL_SPEED_LIMIT_RAD_S, "rad/s")):  # fmt: skip
+            v = np.asarray(getattr(self, name))
+            if (v > high).any():
+                raise TelemetryError(f"telemetry field {name!r} is {v.max():.6g} {unit}, above the plausible {high:g}")
+        for name, cap_name in (("battery_charge_j", "battery_capacity_j"), ("storage_bits", "storage_capacity_bits")):
+            v, cap = np.asarray(getattr(self, name)), np.asarray(getattr(self, cap_name))
+            over = v > cap * (1.0 + _CAPACITY_SLACK)
+            if over.any():
+                i = np.unravel_index(np.argmax(over), over.shape) if over.ndim else ()
+                raise TelemetryError(f"telemetry field {name!r} = {v[i]:.6g} exceeds {cap_name} = {cap[i]:.6g}")
+        speed = np.abs(np.asarray(self.wheel_speed_rad_s)).max(axis=-1)
+        limit = np.asarray(self.wheel_speed_limit_rad_s)
+        if (speed > WHEEL_OVERSPEED_FACTOR * limit).any():
+            raise TelemetryError(
+                f"telemetry field 'wheel_speed_rad_s' reaches {speed.max():.6g} rad/s, more than "
+                f"{WHEEL_OVERSPEED_FACTOR:g} x the wheel limit"
+            )
+        low, high = MISSION_DURATION_RANGE_S
+        duration = np.asarray(self.mission_duration_s)
+        if ((duration < low) | (duration > high)).any():
+            raise TelemetryError(
+                f"telemetry field 'mission_duration_s' must lie in [{low:g}, {high:g}] s, got {duration.min():.6g}"
+            )

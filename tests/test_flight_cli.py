@@ -220,4 +220,60 @@ def test_end_to_end_with_a_real_bundle(bundle, key_file, tmp_path):
     assert started["policy"]["type"] == "FlightPolicy" and started["spec_hash"] == DEFAULT_SPEC.hash
     stats = records[-1]["stats"]
     assert stats["counters"]["decisions"] == 30 and stats["counters"]["overrides"] == 0
-    assert stats["policy_latency"]["p99_s"] < 0.005
+    assert stats["policy_latency"]["count"] == 30 and stats["policy_latency"]["p99_s"] > 0  # timing: bench/, not here
+
+
+# --------------------------------------------------------------------------- options and --check
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--duration", "-1"], "--duration: must be a finite number of seconds > 0"),
+    (["--duration", "nan"], "--duration: must be a finite number of seconds > 0"),
+    (["--duration", "soon"], "is not a number of seconds"),
+    (["--sat-id", "x"], "is not an integer"),
+])  # fmt: skip
+def test_numeric_options_are_validated_in_one_line(key_file, capsys, extra, message):
+    args = ["--rule-policy", "greedy", "--sat-id", "0", "--connect", "udpin:127.0.0.1:0", "--key", str(key_file)]
+    assert main([*args, *extra, "--check"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_wildcard_bind_is_refused_unless_configured(tmp_path, key_file, capsys):
+    args = ["--rule-policy", "greedy", "--sat-id", "0", "--connect", "udpin:0.0.0.0:0", "--key", str(key_file),
+            "--check"]  # fmt: skip
+    assert main(args) == 2 and "allow_any_address" in capsys.readouterr().err
+    cfg = tmp_path / "any.toml"
+    cfg.write_text("[link]\nallow_any_address = true\n")
+    assert main([*args, "--config", str(cfg)]) == 0
+
+
+def test_check_verifies_writability_and_changes_nothing(tmp_path, key_file, capsys):
+    base = ["--rule-policy", "greedy", "--sat-id", "0", "--connect", "udpin:127.0.0.1:0", "--key", str(key_file),
+            "--check"]  # fmt: skip
+    state_dir = tmp_path / "state"
+    state_dir.mkdir()
+    (state_dir / "s.state").write_bytes(b"{torn")
+    before = sorted(p.name for p in state_dir.iterdir())
+    assert main([*base, "--state-file", str(state_dir / "s.state"), "--event-log", str(tmp_path / "e.jsonl")]) == 0
+    err = capsys.readouterr().err
+    assert "check passed" in err and "safe mode GROUND_COMMAND" in err
+    assert sorted(p.name for p in state_dir.iterdir()) == before and not (tmp_path / "e.jsonl").exists()
+    assert main([*base, "--state-file", str(tmp_path / "s2"), "--event-log", str(tmp_path / "no" / "e.jsonl")]) == 5
+    assert "event log" in capsys.readouterr().err
+    if os.geteuid() == 0:
+        pytest.skip("root writes everywhere: the permission half needs an unprivileged user")
+    state_dir.chmod(0o500)
+    try:
+        assert main([*base, "--state-file", str(state_dir / "s.state")]) == 5
+        assert "not writable" in capsys.readouterr().err
+    finally:
+        state_dir.chmod(0o700)
+
+
+def test_preflight_reports_an_unwritable_state_directory(tmp_path, monkeypatch):
+    from flight import preflight
+
+    monkeypatch.setattr(preflight.os, "access", lambda path, mode: Path(path) != tmp_path)  # as for a non-root user
+    problems, _ = preflight.preflight(0, state_file=tmp_path / "s.state", event_log=None, signing_state=None)
+    assert problems and "is not writable" in problems[0]

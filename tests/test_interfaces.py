@@ -65,6 +65,11 @@ def test_encode_batches_and_masks():
     ({"storage_bits": np.array(np.nan)}, "NaN"),
     ({"target_close_s": np.array([50.0, 260.0, np.inf, np.inf])}, "closes before it opens"),
     ({"target_priority": np.array([1.5, 0.9, 0.0, 0.0])}, "priority"),
+    ({"battery_charge_j": np.array(1e300)}, "exceeds battery_capacity_j"),
+    ({"storage_bits": np.array(5e12), "storage_capacity_bits": np.array(4e12)}, "exceeds storage_capacity_bits"),
+    ({"wheel_speed_rad_s": np.array([6283.0, 0.0, 0.0]), "wheel_speed_limit_rad_s": np.array(628.3)}, "wheel limit"),
+    ({"mission_duration_s": np.array(1e-300)}, "mission_duration_s"),
+    ({"battery_capacity_j": np.array(1e300), "battery_charge_j": np.array(1.0)}, "above the plausible"),
 ])
 def test_telemetry_validation(over, msg):
     with pytest.raises(TelemetryError, match=msg):
