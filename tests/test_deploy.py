@@ -8,6 +8,7 @@ when neither works.
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -221,3 +222,32 @@ def test_cli_deploy_package_refuses_bad_target(bundle, tmp_path):
                         "--sat-id", "1", "--target", "armv7", "--out", str(tmp_path / "x.tar.gz")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "x86_64, aarch64" in (r.stdout + r.stderr)
+
+
+# -- the systemd unit -------------------------------------------------------------------------
+
+UNIT_TEMPLATE = Path(__file__).resolve().parent.parent / "ground/deploy/templates/eomarl-flight.service"
+HARDENING = ("SystemCallFilter=@system-service", "RestrictNamespaces=yes", "IPAddressDeny=any",
+             "IPAddressAllow=localhost", "MemoryMax=", "PrivateUsers=yes", "ProtectProc=invisible",
+             "NoNewPrivileges=yes", "CapabilityBoundingSet=")  # fmt: skip
+
+
+def test_unit_is_hardened_and_scored(tmp_path):
+    text = UNIT_TEMPLATE.read_text()
+    missing = [d for d in HARDENING if f"\n{d}" not in text]
+    assert not missing, missing
+    values = {"PREFIX": "/opt/eomarl", "ETC": "/etc/eomarl", "KEY_FILE": "/etc/eomarl/keys/sat-0.key",
+              "STATE_DIR": "/var/lib/eomarl", "LOG_DIR": "/var/log/eomarl", "USER": "eomarl", "SAT_ID": "0",
+              "CONNECT": "udpin:127.0.0.1:14560"}  # fmt: skip
+    for k, v in values.items():
+        text = text.replace(f"@{k}@", v)
+    assert not re.search(r"@[A-Z_]+@", text)  # every placeholder install.sh fills is known here
+    unit = tmp_path / "eomarl-flight-sat-0.service"
+    unit.write_text(text)
+    if not shutil.which("systemd-analyze"):
+        pytest.skip("systemd-analyze is not installed")
+    r = subprocess.run(["systemd-analyze", "security", "--offline=yes", str(unit)], capture_output=True, text=True)
+    if "Overall exposure level" not in r.stdout:
+        pytest.skip(f"this systemd-analyze has no offline security check: {r.stderr.strip()[:200]}")
+    score = float(r.stdout.rsplit("Overall exposure level", 1)[1].split(":", 1)[1].split()[0])
+    assert score <= 2.0, r.stdout[-2000:]  # docs/deploy.md records the score (1.1)

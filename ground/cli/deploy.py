@@ -39,7 +39,7 @@ def package_command(
     wheelhouse: list[Path] = typer.Option([], help="directory of wheels to use (repeatable; pip --find-links)"),
     offline: bool = typer.Option(False, help="no package index: resolve from --wheelhouse only"),
     config: Path | None = typer.Option(None, help="flight.toml to ship (default: the onboard template)"),
-    connect: str = typer.Option("udpin:0.0.0.0:14560", help="--connect of the installed service"),
+    connect: str = typer.Option("udpin:127.0.0.1:14560", help="--connect of the installed service"),
     trusted_key: list[str] = typer.Option([], "--trusted-key", help="bundle public key (ed25519:HEX or .pub file) "
                                           "the satellite trusts, repeatable (default: the bundle's signer)"),
 ) -> None:

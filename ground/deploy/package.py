@@ -46,7 +46,7 @@ from ground.deploy.wheel import build_flight_wheel
 from interfaces.errors import EomarlError
 
 TEMPLATES = Path(__file__).parent / "templates"
-DEFAULT_CONNECT = "udpin:0.0.0.0:14560"
+DEFAULT_CONNECT = "udpin:127.0.0.1:14560"
 DEFAULT_MTIME = 1577836800  # 2020-01-01T00:00:00Z
 KEY_PATH = "/etc/eomarl/keys/sat-{sat_id}.key"
 
@@ -149,7 +149,7 @@ def build_package(bundle: str | Path, sat_id: int, target: str, out: str | Path,
     trusts (default: the bundle's signer); the ground also trusts them when verifying the bundle.
     """
     from flight.config import load_config
-    from flight.link import parse_connection
+    from flight.link import check_bind_address, parse_connection
     from flight.policy import load_bundle
     from ground.bundle_signing import ground_trust, read_public_key
 
@@ -158,7 +158,8 @@ def build_package(bundle: str | Path, sat_id: int, target: str, out: str | Path,
         raise PackageError(f"--target must be one of {', '.join(wheelhouse.TARGETS)}, got {target!r}")
     if not 0 <= sat_id <= 255:
         raise PackageError(f"--sat-id must be in [0, 255], got {sat_id}")
-    parse_connection(connect)
+    shipped = load_config(config) if config is not None else None
+    check_bind_address(parse_connection(connect), allow_any=shipped is not None and shipped.link.allow_any_address)
     top = f"eomarl-flight-sat-{sat_id}"
     mtime = int(os.environ.get("SOURCE_DATE_EPOCH", DEFAULT_MTIME))
     with tempfile.TemporaryDirectory(prefix="eomarl-deploy-") as tmp:
