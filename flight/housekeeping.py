@@ -7,6 +7,7 @@ when and to whom they go, and never lets a send failure escape (it is counted).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from flight.events import EventId, EventLog
 from flight.health import RuntimeCounters, heartbeat_message
@@ -15,6 +16,9 @@ from interfaces.mavlink import codec
 from interfaces.mavlink.dialect import Mode, SafeModeReason
 from interfaces.mavlink.errors import LinkError, MavlinkError
 from interfaces.mavlink.signing import Address, MavLink2Endpoint
+
+if TYPE_CHECKING:
+    from flight.runtime import FlightRuntime
 
 
 class Housekeeping:
@@ -83,3 +87,50 @@ class Housekeeping:
                 self.endpoint.send_bytes(data, addr)
             except LinkError:
                 self.counters.send_errors += 1
+
+
+def health_report(rt: FlightRuntime) -> codec.HealthReport:
+    """EOMARL_HEALTH of a runtime: mode, latencies (policy, and kernel receive -> command), counters."""
+    return codec.HealthReport(
+        sat_id=rt.sat_id,
+        mode=rt.mode,
+        safe_mode_reason=rt.safe.reason,
+        uptime_s=rt.uptime_s,
+        policy_latency_last_s=rt.policy_latency.last,
+        policy_latency_p50_s=rt.policy_latency.percentile(50),
+        policy_latency_p99_s=rt.policy_latency.percentile(99),
+        decisions=rt.counters.decisions,
+        overrides=rt.counters.overrides,
+        deadline_overruns=rt.counters.deadline_overruns,
+        commands_rejected=rt.counters.commands_rejected,
+        link=rt.endpoint.counters,
+        rx_rate_limited=rt.admission.dropped,
+        decision_latency_p99_s=rt.decision_latency.percentile(99),
+        decision_latency_max_s=rt.decision_latency.max,
+    )
+
+
+def runtime_stats(rt: FlightRuntime) -> dict[str, Any]:
+    """Counters, latencies and mode of a runtime as plain data (the STOPPED event records the same)."""
+    asm = rt.assembler.stats
+    return {
+        "sat_id": rt.sat_id,
+        "mode": rt.mode.name,
+        "safe_mode_reason": rt.safe.reason.name,
+        "safe_mode_reasons": [r.name for r in rt.safe.reasons],
+        "safe_mode_entries": rt.safe.entries,
+        "last_decision_seq": rt.sequence.last,
+        "uptime_s": rt.uptime_s,
+        "counters": rt.counters.to_dict(),
+        "assembler": {k: getattr(asm, k) for k in asm.__dataclass_fields__},
+        "link": {k: getattr(rt.endpoint.counters, k) for k in rt.endpoint.counters.__dataclass_fields__},
+        "policy_latency": rt.policy_latency.summary(),
+        "decision_latency": rt.decision_latency.summary(),
+        "ack_latency": rt.ack_latency.summary(),
+        "events": rt.events.counts,
+        "state_writes": rt.store.writes,
+        "state_write_errors": rt.store.write_errors,
+        "admission": {"admitted": rt.admission.admitted, "dropped": rt.admission.dropped,
+                      "dropped_by_source": dict(rt.admission.dropped_by_source)},
+        "kernel_rx_timestamps": rt.service.kernel_timestamps,
+    }

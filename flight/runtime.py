@@ -28,7 +28,7 @@ from flight.decision import DecisionPolicy, PolicyHealth, PolicyReport, decide, 
 from flight.errors import ConfigError
 from flight.events import EventId, EventLog
 from flight.health import LatencyWindow, RuntimeCounters, Watchdog
-from flight.housekeeping import Housekeeping
+from flight.housekeeping import Housekeeping, health_report, runtime_stats
 from flight.intake import Alive, Intake, Ready, Refused, Repeat, Request, SafeAnswer, frame_rejected
 from flight.link import Peers
 from flight.modes import ModeManager
@@ -211,28 +211,7 @@ class FlightRuntime:
 
     def stats(self) -> dict[str, Any]:
         """Counters, latencies and mode as plain data (the STOPPED event records the same)."""
-        asm = self.assembler.stats
-        return {
-            "sat_id": self.sat_id,
-            "mode": self.mode.name,
-            "safe_mode_reason": self.safe.reason.name,
-            "safe_mode_reasons": [r.name for r in self.safe.reasons],
-            "safe_mode_entries": self.safe.entries,
-            "last_decision_seq": self.sequence.last,
-            "uptime_s": self.uptime_s,
-            "counters": self.counters.to_dict(),
-            "assembler": {k: getattr(asm, k) for k in asm.__dataclass_fields__},
-            "link": {k: getattr(self.endpoint.counters, k) for k in self.endpoint.counters.__dataclass_fields__},
-            "policy_latency": self.policy_latency.summary(),
-            "decision_latency": self.decision_latency.summary(),
-            "ack_latency": self.ack_latency.summary(),
-            "events": self.events.counts,
-            "state_writes": self.store.writes,
-            "state_write_errors": self.store.write_errors,
-            "admission": {"admitted": self.admission.admitted, "dropped": self.admission.dropped,
-                          "dropped_by_source": dict(self.admission.dropped_by_source)},
-            "kernel_rx_timestamps": self.service.kernel_timestamps,
-        }
+        return runtime_stats(self)
 
     # ------------------------------------------------------------------ loop
 
@@ -445,23 +424,7 @@ class FlightRuntime:
         self.commander.expire(now)
 
     def _health(self) -> codec.HealthReport:
-        return codec.HealthReport(
-            sat_id=self.sat_id,
-            mode=self.mode,
-            safe_mode_reason=self.safe.reason,
-            uptime_s=self.uptime_s,
-            policy_latency_last_s=self.policy_latency.last,
-            policy_latency_p50_s=self.policy_latency.percentile(50),
-            policy_latency_p99_s=self.policy_latency.percentile(99),
-            decisions=self.counters.decisions,
-            overrides=self.counters.overrides,
-            deadline_overruns=self.counters.deadline_overruns,
-            commands_rejected=self.counters.commands_rejected,
-            link=self.endpoint.counters,
-            rx_rate_limited=self.admission.dropped,
-            decision_latency_p99_s=self.decision_latency.percentile(99),
-            decision_latency_max_s=self.decision_latency.max,
-        )
+        return health_report(self)
 
     def _event_to_bus(self, record: codec.EventRecord) -> None:
         if not self._closed:
