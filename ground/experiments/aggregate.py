@@ -18,7 +18,7 @@ Files (all plain CSV, one header row):
     episodes that *ended* in the bin: the plotted curve), recent_mean / recent_std (the
     trainer's rolling 32-episode return at the bin's last update), failure_mean, unique_mean.
 ``baselines.csv``
-    condition, scenario, policy (random | greedy), episodes, return_mean, return_std,
+    condition, scenario, policy (random | greedy | spread | resource-greedy), episodes, return_mean, return_std,
     unique_captures_mean, failures_mean, steps_mean.
 ``summary.csv``
     one row per condition x algorithm: final return (mean return of the training episodes
@@ -29,7 +29,7 @@ Files (all plain CSV, one header row):
     number of *drops* per run (updates after the first 10 % whose ep_return falls below
     85 % of the previous update's rolling return), the training failure rate (share of all
     training episodes ended by a satellite failure), wall time per run (the trainer's
-    ``wall_s``), and the two baselines.
+    ``wall_s``), and the returns of the four rule baselines.
 ``runs.csv``
     the grid: condition, scenario, algo, seed, status, env steps, wall time, run directory,
     and the git commit / source hashes the run was trained with (``code.json``, see
@@ -250,8 +250,12 @@ def conditions_of(trials: list[Trial]) -> list[Trial]:
     return list(seen.values())
 
 
+BASELINE_POLICIES = ("random", "greedy", "spread", "resource-greedy")
+"""The rules of :mod:`interfaces.baselines` whose returns every study and sweep reports."""
+
+
 def baselines(trials: list[Trial], episodes: int, cache_dir: Path, log=print) -> list[tuple]:
-    """Random and greedy returns per condition (on the trials' own scenario configs), cached in
+    """Rule-baseline returns per condition (on the trials' own scenario configs), cached in
     ``cache_dir`` by scenario, episodes and simulator source hash."""
     from ground.experiments.baselines import play
     from ground.experiments.worker import code_version
@@ -263,7 +267,7 @@ def baselines(trials: list[Trial], episodes: int, cache_dir: Path, log=print) ->
     for first in conditions_of(trials):
         cond = first.condition
         scen = validate_config(first.run_config["scenario_config"])
-        for policy in ("random", "greedy"):
+        for policy in BASELINE_POLICIES:
             key = config_hash({"scenario": scen.model_dump(mode="json"), "policy": policy,
                                "episodes": episodes, "seed": 0, "sim": sim_code})
             path = Path(cache_dir) / f"{scen.name}-{policy}-{key}.json"
@@ -300,13 +304,15 @@ def summarise(trials: list[Trial], curves, baseline_rows) -> list[tuple]:
                 float(np.mean(col["drops"])), _nanmean(col["failure_rate"]),
                 _nanmean(col["wall_s"]), float(np.nanmax(col["wall_s"])),
                 base.get((cond.key, "random"), math.nan), base.get((cond.key, "greedy"), math.nan),
+                base.get((cond.key, "spread"), math.nan), base.get((cond.key, "resource-greedy"), math.nan),
             ))
     return rows
 
 
 SUMMARY_HEADER = ("condition", "scenario", "algo", "n_seeds", "env_steps", "final_return_mean", "final_return_std",
                   "final_return_ci95", "return_20k_mean", "return_20k_std", "drops_per_run", "train_failure_rate",
-                  "wall_s_mean", "wall_s_max", "random_return", "greedy_return")
+                  "wall_s_mean", "wall_s_max", "random_return", "greedy_return", "spread_return",
+                  "resource_greedy_return")
 
 
 # ---------------------------------------------------------------------- coordination

@@ -11,8 +11,8 @@ condition x algorithm in it. The paper's studies (:func:`plot_study`), in the pa
   algorithm of capture-action frequency (satellite x target slot), as the paper's Fig. 3.
 
 Curves: mean over seeds of the return of the training episodes that ended in each env-step
-bin (``curves.csv``), band = ± one std over seeds, x = env steps (bin end); greedy (dashed)
-and random (dotted) baselines as horizontal lines in the colour of their condition (black
+bin (``curves.csv``), band = ± one std over seeds, x = env steps (bin end); greedy (dashed),
+spread (dash-dotted) and random (dotted) baselines as horizontal lines in the colour of their condition (black
 where one condition has several algorithms); a grey vertical line at the paper's 20k env
 steps.
 """
@@ -62,6 +62,8 @@ def _refs(ax, base: dict, cond: str, color: str, tag: str = "") -> None:
         ax.axhline(base[(cond, "greedy")], color=color, ls="--", lw=1, label=f"greedy{tag}")
     if (cond, "random") in base:
         ax.axhline(base[(cond, "random")], color=color, ls=":", lw=1.2, label=f"random{tag}")
+    if (cond, "spread") in base:
+        ax.axhline(base[(cond, "spread")], color=color, ls="-.", lw=1, label=f"spread{tag}")
 
 
 def _finish(fig, axes, path: Path, title: str) -> Path:
@@ -171,7 +173,7 @@ def plot_sweep(trials, out: Path, title: str) -> Path:
     palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, panel in zip(axes, names, strict=True):
         conds = list(dict.fromkeys(c for c, _ in panels[panel]))
-        shared = len({(base.get((c.key, "random")), base.get((c.key, "greedy"))) for c in conds}) == 1
+        shared = len({tuple(base.get((c.key, p)) for p in ("random", "greedy", "spread")) for c in conds}) == 1
         algos = {a for _, a in panels[panel]}
         refs_drawn: set[str] = set()
         for i, (cond, algo) in enumerate(panels[panel]):
