@@ -4,9 +4,10 @@ A real ``python -m flight`` process (rule policy) serves one signed UDP loopback
 flooder process sends datagrams at a fixed offered rate from one socket (``junk``: random
 bytes that start like a MAVLink 2 frame; ``forged``: well-formed signed frames with a wrong
 key, the costlier kind to refuse), while :class:`flight.peer.SimPeer` runs lockstep decisions
-on its own socket. Each rate is measured with the runtime's admission control as shipped
-(per-source token bucket before any parsing) and with it opened up (rates 10^7/s), so the
-JSON shows what the buckets buy.
+on its own socket (re-sending a snapshot every 0.25 s until its command arrives, as the SITL
+harness does; a decision without a command after 2 s is missed). Each rate is measured with
+the runtime's admission control as shipped (token buckets before any parsing) and with it
+opened up (rates 10^7/s), so the JSON shows what the buckets buy.
 
 Reported per point: the flooder's achieved rate, decisions/s, the simulator-side round trip
 (snapshot sent -> command received) p50/p99/max, the runtime's own EOMARL_HEALTH
@@ -97,8 +98,13 @@ def _point(tmp: Path, key_file: Path, rate: float, kind: str, admission: bool, s
         t0 = time.perf_counter()
         while time.perf_counter() < t_end:
             seq += 1
-            t_send = peer.send_snapshot(example_telemetry(1000.0 + seq), seq)
-            cmd = peer.wait_command(seq, timeout_s=2.0)
+            tel = example_telemetry(1000.0 + seq)
+            t_send = peer.send_snapshot(tel, seq)
+            cmd, deadline = None, t_send + 2.0
+            while cmd is None and time.perf_counter() < deadline:  # re-sent every 0.25 s, as SITL does
+                cmd = peer.wait_command(seq, timeout_s=min(0.25, max(0.0, deadline - time.perf_counter())))
+                if cmd is None and time.perf_counter() < deadline:
+                    peer.send_snapshot(tel, seq)
             if cmd is None:
                 missed += 1
                 continue

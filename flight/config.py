@@ -15,7 +15,7 @@ capacity / limit. Example with every default::
     allow_any_address = false     # udpin:0.0.0.0 / udpin:[::] refused unless true
     source_rate_hz = 5000.0       # datagrams/s admitted per source address (token bucket) ...
     source_burst = 1000           # ... with this burst; the rest dropped before any parsing
-    total_rate_hz = 20000.0       # datagrams/s admitted from all sources together
+    total_rate_hz = 2000.0        # datagrams/s admitted from all sources that are not peers yet
     max_sources = 256             # sources with a bucket of their own (least recent forgotten)
 
     [decision]
@@ -125,8 +125,9 @@ class LinkConfig:
     """Datagrams per second admitted from one source address (10x a lockstep SITL's peak) [1/s]."""
     source_burst: int = field(default=1000, metadata=_range(1, 1_000_000))
     """Token-bucket depth per source [datagrams]."""
-    total_rate_hz: float = field(default=20000.0, metadata=_range(0.0, 1e7, low_open=True))
-    """Datagrams per second admitted from all sources together (spoofed-source floods) [1/s]."""
+    total_rate_hz: float = field(default=2000.0, metadata=_range(0.0, 1e7, low_open=True))
+    """Datagrams per second admitted from all sources that have not sent an authenticated frame
+    yet, together (floods from many or spoofed addresses; peers are exempt) [1/s]."""
     max_sources: int = field(default=256, metadata=_range(1, 65536))
     """Sources with a bucket of their own; the least recently heard is forgotten first."""
 

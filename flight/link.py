@@ -129,6 +129,10 @@ class Peers:
             del self._seen[next(iter(self._seen))]
         return new
 
+    def __contains__(self, addr: object) -> bool:
+        """True when ``addr`` sent authenticated traffic within the timeout (or was, until pruned)."""
+        return addr in self._seen
+
     def active(self, now: float) -> list[Address]:
         """Peers heard within the timeout, most recent first (the fixed peer always)."""
         for addr in [a for a, t in self._seen.items() if now - t > self.timeout_s]:

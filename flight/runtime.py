@@ -259,9 +259,11 @@ class FlightRuntime:
     def handle_datagram(self, data: bytes, addr: Address, t_rx: float | None = None) -> None:
         """Process one received datagram (never raises)."""
         t_rx = self._clock() if t_rx is None else t_rx
-        if not self.admission.admit(addr, t_rx):  # before any parsing or cryptography
-            self.events.emit(EventId.RATE_LIMITED, f"rate limit: {self.admission.dropped} datagrams dropped",
-                             arg=min(self.admission.dropped, (1 << 31) - 1), source=f"{addr[0]}:{addr[1]}")  # fmt: skip
+        if not self.admission.admit(addr, t_rx, peer=addr in self.peers):  # before any parsing or crypto
+            if self.admission.should_report(t_rx):  # at most one event per second: a drop must stay cheap
+                dropped = self.admission.dropped
+                self.events.emit(EventId.RATE_LIMITED, f"rate limit: {dropped} datagrams dropped",
+                                 arg=min(dropped, (1 << 31) - 1), source=f"{addr[0]}:{addr[1]}")  # fmt: skip
             return
         self.events.hold()  # event I/O and mode announcements wait until the command is out
         try:

@@ -22,7 +22,7 @@ from typing import Any
 
 from interfaces.mavlink.signing import Address
 
-_RECV_BATCH = 64
+_RECV_BATCH = 256
 _MAX_WAIT_S = 0.1
 _SO_TIMESTAMPNS = 35
 """Linux asm-generic value (x86, arm, arm64, riscv); Python's socket module does not export it."""

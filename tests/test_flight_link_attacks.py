@@ -216,6 +216,17 @@ def test_flood_is_rate_limited_before_parsing_and_counted_in_health(runtime):
     assert r.rt.stats()["admission"]["dropped_by_source"]["127.0.0.1:9"] >= 450
 
 
+def test_flood_from_many_sources_never_crowds_out_a_peer(runtime):
+    r = runtime(link={"total_rate_hz": 50.0, "source_burst": 20})
+    assert r.peer.handshake() is not None  # a peer now: exempt from the shared bucket
+    t = time.perf_counter()
+    for i in range(2000):  # 2000 spoofed sources: each under its own rate, together far above the shared one
+        r.rt.handle_datagram(b"\xfd" + os.urandom(30), ("127.0.0.1", 10000 + i), t)
+    assert r.rt.admission.dropped >= 1900
+    for seq in range(1, 6):
+        assert r.decide(seq) is not None
+
+
 def test_health_latency_includes_time_queued_in_the_socket(tmp_path):
     rt = FlightRuntime(GreedyPolicy(), sat_id=0, key=KEY, sock=udp_socket(("127.0.0.1", 0)))
     try:
