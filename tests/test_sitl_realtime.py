@@ -220,3 +220,14 @@ def test_bench_table_goes_into_its_own_section(tmp_path):
     text = doc.read_text()
     assert text.count("## Real-time SITL") == 1 and text.count(START) == 1 and text.count(END) == 1
     assert "text of another section" in text and "x25" in text and "| loss 10 % | realtime | 30.00 | -1.50 |" in text
+
+
+def test_realtime_forgeries_and_bus_faults_are_counted_never_accepted(tmp_path):
+    spec = FaultSpec.parse("loss=0.1,dup=0.1,reorder=0.1,corrupt=0.05,forge=3")
+    res = run_mission(CFG, 3, 1, tmp_path, SitlOptions(rule_policy="greedy", faults=spec, clock="realtime",
+                                                        speed=300.0, deadline_s=1000.0, fault_seed=2))
+    assert res.forged_sent == 3 and res.forged_accepted_by_sim == 0 and res.forged_rejected_by_sim >= 1
+    counters = [c[d] for c in res.fault_counters.values() for d in ("to_flight", "from_flight")]
+    assert sum(c["duplicated"] for c in counters) > 0 and sum(c["dropped"] for c in counters) > 0
+    assert res.episodes[0].stats["failures"] == 0
+    assert set(res.exit_codes.values()) == {0}

@@ -10,6 +10,9 @@ Spec syntax (``--faults``), comma separated, any subset::
 - ``delay``: a fixed extra latency per datagram (``ms`` or ``s`` suffix).
 - ``kill=sat-I@Ts``: SIGKILL the flight process of satellite I once mission time reaches T s
   (repeat the key for several kills); the harness restarts it, it resumes from its state file.
+  Lockstep kills before the first decision at or after T and waits for the restart; real time
+  kills right after that decision's snapshot went out (mid-decision) and does not wait
+  (:mod:`ground.sitl.realtime`).
 - ``forge=N``: N forged TASK_COMMANDs (signed with a wrong key) are sent to the simulator's
   link and N forged snapshots to the flight process, spread over the mission; signing must
   reject all of them.
