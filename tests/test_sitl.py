@@ -17,6 +17,7 @@ from ground.sitl.mission import SitlOptions, port_is_free, run_mission
 from ground.sitl.report import build_report, write_report
 from sim import get_scenario
 
+PARITY_BUDGET_S = 10.0
 CFG = get_scenario("cluster").model_copy(update={"num_targets": 300, "episode_duration_s": 900.0, "name": "tiny"})
 
 
@@ -27,7 +28,9 @@ def _actions(records):
 @pytest.fixture(scope="module")
 def nofault(tmp_path_factory):
     out = tmp_path_factory.mktemp("nofault")
-    return out, run_mission(CFG, 3, 1, out, SitlOptions(rule_policy="greedy"))
+    # a generous policy budget: on a loaded machine the runtime would discard a slow policy call for
+    # the safe action (POLICY_OVERRUN), which the in-process reference never does
+    return out, run_mission(CFG, 3, 1, out, SitlOptions(rule_policy="greedy", policy_budget_s=PARITY_BUDGET_S))
 
 
 def test_parity_with_in_process_decision_for_decision(nofault):
@@ -137,7 +140,7 @@ def test_bundle_mission_matches_in_process(tmp_path):
     bundle = tmp_path / "bundle"
     export_policy(policy, bundle, source_run="test", observations=(obs, mask))
     cfg = CFG.model_copy(update={"episode_duration_s": 600.0})
-    res = run_mission(cfg, 5, 1, tmp_path / "m", SitlOptions(bundle=bundle))
+    res = run_mission(cfg, 5, 1, tmp_path / "m", SitlOptions(bundle=bundle, policy_budget_s=PARITY_BUDGET_S))
     ref = run_inprocess(cfg, 5, 1, bundle=bundle)
     assert np.array_equal(_actions(res.episodes), _actions(ref))
     assert res.episodes[0].stats["return"] == ref[0].stats["return"]

@@ -66,7 +66,7 @@ def test_clean_realtime_mission_makes_the_lockstep_decisions(tmp_path):
     """With nothing lost and a window far above the round trip, real time decides like lockstep."""
     # a window of 3.3 s wall (1000 mission s at x300): only a stalled machine misses one
     res = run_mission(CFG, 3, 1, tmp_path, SitlOptions(rule_policy="greedy", clock="realtime", speed=300.0,
-                                                        deadline_s=1000.0))
+                                                        deadline_s=1000.0, policy_budget_s=10.0))
     ref = run_inprocess(CFG, 3, 1, rule="greedy")
     ep = res.episodes[0]
     assert np.array_equal(np.array(ep.actions), np.array(ref[0].actions))
@@ -83,7 +83,8 @@ def test_delay_beyond_the_window_costs_every_decision(tmp_path):
     fall back (charge: nothing to keep at the start) and the return is the all-charge return."""
     spec = FaultSpec.parse("delay=100ms")
     cfg = CFG.model_copy(update={"episode_duration_s": 600.0})
-    lock = run_mission(cfg, 3, 1, tmp_path / "lock", SitlOptions(rule_policy="greedy", faults=spec))
+    lock = run_mission(cfg, 3, 1, tmp_path / "lock", SitlOptions(rule_policy="greedy", faults=spec,
+                                                                  policy_budget_s=10.0))
     ref = run_inprocess(cfg, 3, 1, rule="greedy")
     assert lock.episodes[0].stats["return"] == ref[0].stats["return"]  # time stood still for it
 

@@ -68,6 +68,10 @@ class SitlOptions:
     fault_seed: int = 0
     flight_command: list[str] | None = None
     """Program started per satellite instead of ``python -m flight`` (e.g. an installed eomarl-flight)."""
+    policy_budget_s: float | None = None
+    """The flight processes' [decision] policy_budget_s (None: the runtime's default). Parity runs on a
+    loaded machine raise it: a policy call slower than the budget is discarded for the safe action,
+    which the in-process reference never does."""
 
 
 @dataclass
@@ -91,17 +95,28 @@ class SitlResult:
     """Real time: settings, lag of the harness and the kills (see :func:`_realtime_summary`)."""
 
 
-def _trusting_config(run_dir: Path, bundle: Path) -> Path:
-    """A flight.toml whose [bundle] trusted_keys are the ground's (ground.bundle_signing.ground_trust);
-    the bundle's signature is checked against them first (a one-line error, not four failed starts)."""
-    from flight.policy import read_manifest
-    from ground.bundle_signing import ground_trust, trusted_key_strings
+def _flight_config(run_dir: Path, options: SitlOptions) -> Path | None:
+    """The flight.toml of the mission's flight processes (None: all defaults).
 
-    trust = ground_trust()
-    read_manifest(bundle, trust)
+    With a bundle its [bundle] trusted_keys are the ground's (ground.bundle_signing.ground_trust);
+    the bundle's signature is checked against them first (a one-line error, not four failed
+    starts). ``policy_budget_s`` sets [decision] policy_budget_s.
+    """
+    lines = ["# written by eomarl sitl"]
+    if options.bundle is not None:
+        from flight.policy import read_manifest
+        from ground.bundle_signing import ground_trust, trusted_key_strings
+
+        trust = ground_trust()
+        read_manifest(options.bundle, trust)
+        keys = ", ".join(f'"{k}"' for k in trusted_key_strings(trust))
+        lines += ["[bundle]", f"trusted_keys = [{keys}]"]
+    if options.policy_budget_s is not None:
+        lines += ["[decision]", f"policy_budget_s = {float(options.policy_budget_s)!r}"]
+    if len(lines) == 1:
+        return None
     path = run_dir / "flight.toml"
-    keys = ", ".join(f'"{k}"' for k in trusted_key_strings(trust))
-    path.write_text(f"# written by eomarl sitl: the ground's trusted bundle keys\n[bundle]\ntrusted_keys = [{keys}]\n")
+    path.write_text("\n".join(lines) + "\n")
     return path
 
 
@@ -118,8 +133,11 @@ def run_mission(scenario, seed: int, episodes: int, out: Path, options: SitlOpti
     run_dir = out / "sitl"
     for sub in ("keys", "state", "logs"):
         (run_dir / sub).mkdir(parents=True, exist_ok=True)
-    policy_args = (["--bundle", str(options.bundle), "--config", str(_trusting_config(run_dir, options.bundle))]
-                   if options.bundle is not None else ["--rule-policy", options.rule_policy, "--spec", cfg.observation])
+    policy_args = (["--bundle", str(options.bundle)] if options.bundle is not None
+                   else ["--rule-policy", options.rule_policy, "--spec", cfg.observation])
+    flight_config = _flight_config(run_dir, options)
+    if flight_config is not None:
+        policy_args += ["--config", str(flight_config)]
     procs: list[FlightProcess] = []
     peers: list[FaultyPeer] = []
     group = ProcessGroup()
@@ -265,8 +283,10 @@ def _realtime_summary(rt: RealtimeDecider) -> dict:
 def _check_clock(options: SitlOptions) -> None:
     if options.clock not in ("lockstep", "realtime"):
         raise SitlError(f"clock must be lockstep or realtime, got {options.clock!r}")
-    for name in ("speed", "deadline_s", "decision_timeout_s", "resend_s", "startup_timeout_s"):
+    for name in ("speed", "deadline_s", "decision_timeout_s", "resend_s", "startup_timeout_s", "policy_budget_s"):
         value = getattr(options, name)
+        if value is None and name == "policy_budget_s":
+            continue
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise SitlError(f"{name} must be a finite number > 0, got {value!r}")
 
