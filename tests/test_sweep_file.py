@@ -65,6 +65,7 @@ def test_profiles_labels_and_readable_names(tmp_path):
     ('[resources]\nretries = -1\n', "resources.retries"),
     ('[resources]\ncpu = 1\n', "unknown keys \\['cpu'\\] in \\[resources\\]"),
     ('[grid]\n"train.num_envs" = [0]\n', "num_envs"),
+    ('[resources]\ngpus_per_trial = 1\n', "train.device"),
 ])
 def test_bad_sweep_files_name_the_problem(tmp_path, extra, match):
     with pytest.raises(ConfigError, match=match):

@@ -349,6 +349,9 @@ def parse_sweep(data: dict, source: Path | None = None, default_name: str = "swe
     bad_values = [k for k, ok in checks.items() if not ok]
     if bad_values:
         raise ConfigError(f"{where}: out of range: {bad_values}")
+    if sweep.gpus_per_trial > 0 and str(sweep.train.get("device", "cpu")) == "cpu":
+        raise ConfigError(f"{where}: resources.gpus_per_trial = {sweep.gpus_per_trial:g} but the trials train on the "
+                          "CPU; set train.device = \"cuda\" (or \"auto\")")
     if study.get("reference") and study["reference"] not in {c.key for c in sweep.conditions}:
         raise ConfigError(f"{where}: study.reference {study['reference']!r} is not a scenario key")
     expand(sweep, Path("."))  # every trial's config must resolve now, not on a worker
