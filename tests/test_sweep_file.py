@@ -138,6 +138,7 @@ def test_cli_errors_are_one_line(tmp_path):
         (["sweep", str(tmp_path / "missing.toml")], "sweep file not found"),
         (["sweep", "smoke", "--max-concurrent", "-1"], "--max-concurrent must be >= 0"),
         (["sweep", "smoke", "--address", "auto", "--num-cpus", "2"], "--num-cpus sizes a local Ray"),
+        (["sweep", "smoke", "--out", str(tmp_path / "o"), "--address", "127.0.0.1:1"], "no Ray head answers"),
         (["sweep", "report", str(tmp_path)], "holds no sweep"),
         (["sweep", "report", str(tmp_path / "nope")], "no such directory"),
         (["eval", "--policy", "random", "--scenario", "single", "--address", "auto"], "--address needs --ray"),

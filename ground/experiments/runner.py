@@ -140,6 +140,21 @@ def _remove_stale_temp_dirs() -> None:
             shutil.rmtree(path, ignore_errors=True)
 
 
+def _probe(address: str, timeout_s: float = 5.0) -> None:
+    """SweepError unless a TCP connection to ``HOST:PORT`` opens (Ray itself would retry for minutes)."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit():
+        raise SweepError(f"--address must be auto or HOST:PORT, got {address!r}")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise SweepError(f"no Ray head answers at {address} ({exc.strerror or exc}); start one with "
+                         f"`ray start --head` (docs/scale.md)") from None
+
+
 @contextmanager
 def ray_session(address: str | None = None, num_cpus: int | None = None, num_gpus: int | None = None) -> Iterator[dict]:
     """Connect to the Ray cluster at ``address`` (``auto`` or ``HOST:PORT``), or start a local one.
@@ -157,6 +172,8 @@ def ray_session(address: str | None = None, num_cpus: int | None = None, num_gpu
     quiet = {"logging_level": logging.WARNING, "log_to_driver": False, "configure_logging": True}
     try:
         if address:
+            if address != "auto" and not address.startswith(("ray://", "http://", "https://")):
+                _probe(address)
             try:
                 ray.init(address=address, **quiet)
             except (ConnectionError, RuntimeError, ValueError) as exc:
