@@ -9,7 +9,14 @@ testable alone:
 - :mod:`flight.decision`   the one decision function: telemetry -> encode -> policy -> supervisor
 - :mod:`flight.commanding` TASK_COMMAND out, COMMAND_ACK in, re-sends
 - :mod:`flight.housekeeping` HEARTBEAT + EOMARL_HEALTH to the peers, events on the bus
-- :mod:`flight.sequence`   decision sequence numbers (serial-number arithmetic)
+- :mod:`flight.sequence`   decision sequence numbers (serial-number arithmetic, forward window)
+- :mod:`flight.admission`  per-source token buckets in front of the parser (floods)
+- :mod:`flight.modes`      safe-mode transitions reported as events
+- :mod:`flight.persistence` the state file at start and after each change
+- :mod:`flight.recovery`   the ground's EOMARL_LINK_RESET and the start-up clock check
+- :mod:`flight.service`    the socket loop (kernel receive timestamps, wake pipe)
+- :mod:`flight.preflight`  ``--check`` without side effects
+- :mod:`flight.reset_link` ``python -m flight.reset_link``: send a link reset from the ground
 - :mod:`flight.supervisor` safety rules and the safe-mode machine
 - :mod:`flight.policy`     verified policy bundles (ONNX) and onboard inference
 - :mod:`flight.rules`      rule policies with the same interface (``--rule-policy greedy``)

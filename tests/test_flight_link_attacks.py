@@ -333,3 +333,18 @@ def test_implausible_telemetry_is_refused_with_an_event(runtime, field, value):
     assert r.rt.counters.telemetry_rejected["invalid"] == 1
     assert r.peer.wait_for(lambda: bool(r.events("TELEMETRY_REJECTED")), 1.0)
     assert field in r.events("TELEMETRY_REJECTED")[-1].text
+
+
+def test_reset_link_command_line(runtime, tmp_path, capsys):
+    from flight.reset_link import main as reset_main
+
+    r = runtime()
+    assert r.decide(7) is not None
+    key = tmp_path / "link.key"
+    write_key_file(key, KEY)
+    to = f"{r.rt.address[0]}:{r.rt.address[1]}"
+    assert reset_main(["--to", to, "--key", str(key), "--sat-id", "0", "--clear-floor"]) == 0
+    assert "decision floor 7 -> None" in capsys.readouterr().out and r.rt.last_decision_seq is None
+    assert reset_main(["--to", to, "--key", str(key), "--sat-id", "0"]) == 2  # nothing to reset
+    assert reset_main(["--to", to, "--key", str(key), "--sat-id", "0", "--floor", "-1"]) == 2
+    assert capsys.readouterr().err.count("\n") == 2
