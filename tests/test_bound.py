@@ -179,3 +179,10 @@ def test_limited_storage_caps_the_plan_and_credits_the_bound():
     assert 0 < sum(len(s) for s in sch.images) <= 4
     assert sch.bound >= sch.model_return - 1e-9
     assert inst.downlink_credit[0] >= 0
+
+
+def test_too_large_for_the_time_limit_says_what_is_relaxed():
+    cfg = ScenarioConfig(name="small", num_targets=300, episode_duration_s=1500.0)
+    row = bound_episodes(cfg, episodes=1, seed=1, time_limit_s=0.001)["per_episode"][0]
+    assert any("too large for the time limit" in note and "relaxed" in note for note in row["notes"])
+    assert row["iterations"] >= 1 and row["bound"] >= row["model_return"] - 1e-9

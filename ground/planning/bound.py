@@ -21,7 +21,7 @@ from sim.config import ScenarioConfig
 from sim.core import VectorConstellation
 from sim.scenarios import get_scenario
 
-SIZE_BUDGET_EDGES_PER_S = 20_000
+SIZE_BUDGET_EDGES_PER_S = 40_000
 """Edges the solver handles per second of time limit before the model counts as too large."""
 
 
@@ -41,8 +41,9 @@ def bound_episodes(scenario: ScenarioConfig | str, episodes: int, seed: int = 0,
         inst = build_instance(env, e)
         notes = list(inst.notes)
         if inst.num_edges > SIZE_BUDGET_EDGES_PER_S * time_limit_s:
-            notes.append(f"model large for the time limit ({inst.num_edges} edges > "
-                         f"{SIZE_BUDGET_EDGES_PER_S * time_limit_s:.0f}): fewer bound iterations, a looser bound")
+            notes.append(f"model too large for the time limit ({inst.num_edges} edges > "
+                         f"{SIZE_BUDGET_EDGES_PER_S * time_limit_s:.0f}): few Lagrangian iterations fit, so the "
+                         "relaxed coupling leaves a looser bound; raise --time-limit for a tighter one")
         sch = solve_instance(inst, time_limit_s, workers=workers, seed=seed)
         notes += list(sch.notes)
         plans.append([[(tgt, float(inst.win_close_s[w])) for w, tgt, _ in sat] for sat in sch.images])

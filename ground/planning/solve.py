@@ -114,7 +114,7 @@ def solve_instance(inst: EpisodeInstance, time_limit_s: float, workers: int = 1,
     best_bound, best_ret, best_paths = np.inf, 0.0, [[] for _ in pricers]
     columns: list[set[tuple[int, ...]]] = [set() for _ in pricers]
     theta, stall, it = 1.0, 0, 0
-    while it < MAX_ITERATIONS and time.perf_counter() < deadline:
+    while it == 0 or (it < MAX_ITERATIONS and time.perf_counter() < deadline):  # one at least: a bound
         it += 1
         mu = nu * per_slot  # price of one image on each satellite
         paths, total = [], float(lam.sum() + nu.sum())
@@ -153,7 +153,9 @@ def solve_instance(inst: EpisodeInstance, time_limit_s: float, workers: int = 1,
         nu = np.maximum(0.0, nu - step * g_nu)
     notes = []
     if best_bound - best_ret > tolerance * max(best_bound, 1e-9) and time.perf_counter() >= deadline:
-        notes.append(f"time limit reached after {it} subgradient iterations: the bound is the best one reached")
+        notes.append(f"time limit reached after {it} bound iterations (the coupling, one image per target "
+                     "and storage, is relaxed by Lagrange multipliers): the bound is the best one reached, "
+                     "valid but looser")
     remaining = max(0.05 * time_limit_s, time_limit_s - (time.perf_counter() - t0))
     status = "skipped"
     if inst.num_satellites > 1 or binding.any():
