@@ -3,8 +3,11 @@
 ``eomarl-flight --rule-policy greedy`` runs :class:`GreedyPolicy` instead of a bundle: a
 policy-free smoke test of the whole link (SITL harness bring-up, benchmarks, deployment
 checks). ``greedy``, ``spread`` and ``resource-greedy`` are the rule policies of
-:mod:`interfaces.baselines` (:class:`~interfaces.baselines.RulePolicy`, zero-time guard
-included), so their decisions equal the baselines' in the simulator.
+:mod:`interfaces.baselines` (:class:`~interfaces.baselines.RulePolicy`), so their decisions
+equal the baselines' in the simulator. On board the zero-time guard is off: a decision may be
+asked for again at the same mission time (a re-sent or re-timed request), which the guard would
+take for a capture that took no time. In the simulator no capture of the preset scenarios
+takes zero time (the imager waits for room until its window closes), so both agree there.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ class RuleFlightPolicy:
     def __init__(self, spec: ObservationSpec = DEFAULT_SPEC, sat_id: int = 0):
         self.spec = spec
         self.sat_id = int(sat_id)
-        self._rule = baseline_rule(self.rule, spec, sat_index=self.sat_id)
+        self._rule = baseline_rule(self.rule, spec, sat_index=self.sat_id, guard=False)
         self.manifest = {"kind": "rule", "name": self.rule, "spec": spec.name, "spec_hash": spec.hash}
 
     def decide(self, obs: np.ndarray, mask: np.ndarray) -> tuple[int, np.ndarray]:

@@ -183,13 +183,16 @@ class RulePolicy:
         spec: the observation spec of the observations it will see.
         seed: seed of ``random``'s generator.
         sat_index: team index of each satellite for ``spread`` (None: the satellite axis).
+        guard: apply the zero-time guard; it assumes one call per simulator step (off on board,
+            where one decision may be asked for again at the same mission time).
     """
 
     def __init__(self, name: str, spec: ObservationSpec, seed: int = 0,
-                 sat_index: np.ndarray | int | None = None) -> None:
+                 sat_index: np.ndarray | int | None = None, guard: bool = True) -> None:
         if name not in RULE_NAMES:
             raise SpecError(f"unknown rule policy {name!r}; known: {', '.join(RULE_NAMES)}")
         self.name = name
+        self.guard = guard
         self.spec = spec
         self.sat_index = sat_index
         self._rng = np.random.default_rng(seed)
@@ -212,7 +215,7 @@ class RulePolicy:
         """Actions (...) for observations (..., obs_dim) and masks (..., K+3)."""
         obs, mask = np.asarray(obs), np.asarray(mask, dtype=bool)
         actions = np.asarray(self._rule(obs, mask), dtype=np.int64)
-        if self.name == "random":
+        if self.name == "random" or not self.guard:
             return actions
         now = obs[..., self._time]
         if self._last_time is not None and self._last_time.shape == now.shape:
@@ -225,6 +228,6 @@ class RulePolicy:
 
 
 def rule_policy(name: str, spec: ObservationSpec, seed: int = 0,
-                sat_index: np.ndarray | int | None = None) -> RulePolicy:
+                sat_index: np.ndarray | int | None = None, guard: bool = True) -> RulePolicy:
     """The rule ``name`` (:data:`RULE_NAMES`) as a policy; SpecError for an unknown name."""
-    return RulePolicy(name, spec, seed=seed, sat_index=sat_index)
+    return RulePolicy(name, spec, seed=seed, sat_index=sat_index, guard=guard)

@@ -119,6 +119,8 @@ def test_rule_policy_guard_charges_once_when_time_stands_still():
     assert policy(first, mask()) == CHARGE and policy.guard_steps == 1  # same time after a capture
     assert policy(first, mask()) == 0  # after the charge the capture is tried again
     assert policy(obs(time=0.3), mask()) == 0 and policy.guard_steps == 1
+    unguarded = rule_policy("greedy", SPEC, guard=False)
+    assert unguarded(first, mask()) == 0 and unguarded(first, mask()) == 0 and unguarded.guard_steps == 0
     rnd = rule_policy("random", SPEC, seed=1)
     assert rnd(first, mask()) == rule_policy("random", SPEC, seed=1)(first, mask())
 
