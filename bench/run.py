@@ -14,7 +14,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-BENCHES = ("sim_bench", "train_bench", "bundle_bench", "flight_bench", "sitl_bench", "bound_bench",
+BENCHES = ("sim_bench", "train_bench", "bundle_bench", "flight_bench", "flight_flood", "sitl_bench", "bound_bench",
            "sitl_realtime_bench", "bundle_tamper_bench")
 RESULTS = Path(__file__).parent / "results"
 
