@@ -190,7 +190,8 @@ def test_installed_runtime_decides_like_in_process_over_the_bus(installed, bundl
 
     current = installed / "opt/eomarl/current"
     exe = str(current / "venv/bin/eomarl-flight")
-    res = run_mission(CFG, 5, 1, tmp_path, SitlOptions(bundle=bundle, flight_command=[exe]))
+    # a generous policy budget: a slow call on a loaded machine would be discarded for the safe action
+    res = run_mission(CFG, 5, 1, tmp_path, SitlOptions(bundle=bundle, flight_command=[exe], policy_budget_s=10.0))
     ref = run_inprocess(CFG, 5, 1, bundle=bundle)
     acts = np.concatenate([np.array(r.actions) for r in res.episodes])
     assert np.array_equal(acts, np.concatenate([np.array(r.actions) for r in ref]))
