@@ -60,7 +60,7 @@ from sim.stations import station_unit_vectors
 from sim.storage import update_storage
 from sim.tasking import CHARGE, start_tasks
 from sim.vec3 import to_first, to_last
-from sim.wheels import apply_torques, over_limit, tracking_energy_j
+from sim.wheels import apply_torques, over_limit, set_wheel_speeds, tracking_energy_j
 
 
 def _view(attr: str, doc: str, matrix: bool = False) -> property:
@@ -257,14 +257,10 @@ class VectorConstellation:
         c0 = self._frames(self.mode[envs], self._mode_ecef[:, envs], geo)
         self._c0[:, :, envs] = c0
         self._att[:, :, envs] = c0
-        # initial wheel speeds are body-frame; store the inertial total momentum they imply (H = C^T h_body)
-        omega0 = np.stack([d["wheels"] for d in draws]) if rnd.wheel_speeds else np.zeros((m, n, 3))
-        h_body = to_first(omega0) * sat.wheel_inertia
-        self._h[:, envs] = c0[0] * h_body[0] + c0[1] * h_body[1] + c0[2] * h_body[2]
         self._torque[:, envs] = to_first(np.stack([d["torque"] for d in draws])) if rnd.attitude_disturbance else 0.0
-        self._wheel[:, envs] = wheel_speeds(c0, self._h[:, envs], 0.0, self._inertia, sat.wheel_inertia)
         self._att_settled[:, :, envs] = c0
-        self._wheel_ref[:, envs] = self._wheel[:, envs]
+        omega0 = np.stack([d["wheels"] for d in draws]) if rnd.wheel_speeds else np.zeros((m, n, 3))
+        set_wheel_speeds(self, envs, omega0)  # body frame [rad/s]
         for key in STAT_KEYS:
             self._stats[key][envs] = 0.0
         # every window of a fresh episode closes after t = 0: the pointers at 0 are current already

@@ -14,8 +14,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim.attitude import wheel_speeds
 from sim.tasking import DESATURATE
-from sim.vec3 import matvec, norm
+from sim.vec3 import matvec, norm, to_first
 from sim.wheel_power import kinetic_energy_j, motor_energy_j
 
 if TYPE_CHECKING:
@@ -46,3 +47,14 @@ def tracking_energy_j(env: VectorConstellation) -> np.ndarray:
 def over_limit(env: VectorConstellation, alive: np.ndarray) -> np.ndarray:
     """Live satellites with any wheel at or past its speed limit (a failure), (B, N)."""
     return alive & (np.abs(env._wheel).max(0) >= env.sat.wheel_limit_rad_s)
+
+
+def set_wheel_speeds(env: VectorConstellation, envs: np.ndarray, omega_body: np.ndarray) -> None:
+    """Start the satellites of ``envs`` at rest in their current attitude with body-frame wheel
+    speeds ``omega_body`` [rad/s], (M, N, 3): store the inertial total momentum they imply
+    (H = C^T J_s Omega) and take the motor energy as paid up to them."""
+    c0 = env._att[:, :, envs]
+    h_body = to_first(omega_body) * env.sat.wheel_inertia
+    env._h[:, envs] = c0[0] * h_body[0] + c0[1] * h_body[1] + c0[2] * h_body[2]
+    env._wheel[:, envs] = wheel_speeds(c0, env._h[:, envs], 0.0, env._inertia, env.sat.wheel_inertia)
+    env._wheel_ref[:, envs] = env._wheel[:, envs]

@@ -67,3 +67,16 @@ def test_run_table_writes_each_row_and_resumes(tmp_path, monkeypatch):
     table.run_table(tmp_path, scenarios=["single"], policies=["greedy"], episodes=3)
     assert calls == [("single", "greedy")]
     assert len(json.loads((tmp_path / table.TABLE_JSON).read_text())["rows"]) == 6
+
+
+def test_wheel_trace_markdown_reads_a_summary():
+    from ground.crosscheck.wheel_trace import trace_markdown
+
+    s = {"wheel_rpm_start": [3000.0, -3000.0, 3000.0], "battery_max_abs_wh": 4.2, "battery_final_wh": -1.0,
+         "wheel_cost_final_wh": {"ours": 12.0, "bsk": 10.0},
+         "wheel_cost_by_phase_wh": {"charge": {"ours_wh": 1.0, "bsk_wh": 2.0}},
+         "wheel_speed_max_abs_rpm": 800.0, "wheel_speed_rms_rpm": 300.0, "peak_wheel_rpm": {"ours": 5000, "bsk": 4900},
+         "failed_at_s": {"ours": [None], "bsk": [None]}, "steps": {"ours": 200, "bsk": 210}}
+    md = trace_markdown({"single": {"summary": s}})
+    assert "| start wheel speeds [rpm] | +3000 / -3000 / +3000 |" in md
+    assert "12.0 / 10.0" in md and "charge +1.0 / +2.0" in md

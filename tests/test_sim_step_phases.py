@@ -43,3 +43,16 @@ def test_interval_maths_hand_values():
 
 def test_core_stays_within_the_module_size_budget():
     assert len((Path(__file__).parents[1] / "sim" / "core.py").read_text().splitlines()) <= 500
+
+
+def test_set_wheel_speeds_starts_the_wheels_at_the_given_body_speeds():
+    from sim.wheels import set_wheel_speeds
+
+    env = VectorConstellation("cluster", num_envs=2, seed=1, autoreset=False)
+    omega = np.random.default_rng(0).uniform(-300.0, 300.0, (1, env.n, 3))
+    set_wheel_speeds(env, np.array([1]), omega)
+    np.testing.assert_allclose(env.wheel_speed[1], omega[0], rtol=1e-12, atol=1e-9)
+    assert np.abs(env.wheel_speed[0]).max() == 0.0  # the other env untouched
+    # |H| is what the speeds imply, whatever the attitude
+    np.testing.assert_allclose(np.linalg.norm(env.h_inertial[1], axis=-1),
+                               np.linalg.norm(omega[0], axis=-1) * env.sat.wheel_inertia, rtol=1e-12)

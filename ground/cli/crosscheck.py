@@ -122,6 +122,34 @@ def transfer_command(
     console.print("wrote " + ", ".join(str(p) for p in paths))
 
 
+@crosscheck_app.command("trace")
+@_friendly
+def trace_command(
+    scenario: list[str] = typer.Option(["single"], "--scenario", help="preset name or .toml (repeatable)"),
+    wheel_rpm: tuple[float, float, float] = typer.Option((3000.0, -3000.0, 3000.0), "--wheel-rpm",
+                                                         help="initial body-frame wheel speeds [rpm]"),
+    seed: int = typer.Option(0, help="episode seed"),
+    targets: int = typer.Option(None, help="number of targets (default: the scenario's)"),
+    out: Path = typer.Option(Path("results/crosscheck"), help="output folder (wheel_trace.json|md|png)"),
+) -> None:
+    """Battery and wheel speeds under the fixed script from fast wheels, ours vs Basilisk."""
+    _require_bsk()
+    from ground.crosscheck.wheel_trace import plot_trace, run_wheel_trace, trace_markdown
+    from ground.io import write_bytes_atomic, write_json_atomic
+
+    results = {}
+    for name in scenario:
+        console.print(f"[bold]{name}[/]: both simulators, fast and resting wheels ...")
+        res = run_wheel_trace(name, seed=seed, wheel_rpm=wheel_rpm, num_targets=targets)
+        results[res["summary"]["scenario"]] = res
+    meta = {**_meta(), "seed": seed}
+    write_json_atomic(out / "wheel_trace.json", {"meta": meta, "scenarios": results})
+    md = trace_markdown(results, meta)
+    write_bytes_atomic(out / "wheel_trace.md", md.encode())
+    plot_trace(results, out / "wheel_trace.png")
+    console.print(md)
+
+
 @crosscheck_app.command("table")
 @_friendly
 def table_command(
