@@ -5,14 +5,19 @@ env (batched reset of all B envs), step throughput with a random masked policy f
 reset (no episode ends in that window), and the resets-included rate: a run of about two
 episodes (1500 decision steps) in which every env auto-resets when its episode ends, timed
 as a whole. Baseline: the same model stepped as B separate single-env simulators in a Python loop.
+
+``BENCH_SIM_BASELINE=DIR`` (a checkout of an earlier commit) adds a before/after comparison at
+B = 1024: both trees measured alternately, twice each, in the same run (``before_after``).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -93,13 +98,31 @@ def _run(env, steps: int, rng) -> tuple[float, float, int, float]:
     return wall, sim_s, len(lengths), float(np.mean(lengths)) if lengths else float("nan")
 
 
-def _subprocess(num_envs: int, steps: int, python_loop: bool = False, horizon: int = 0) -> dict:
+def _subprocess(num_envs: int, steps: int, python_loop: bool = False, horizon: int = 0,
+                tree: Path | None = None) -> dict:
+    """One configuration in a fresh interpreter (one thread); ``tree``: the source tree to import."""
     code = (f"import json, bench.sim_bench as b; "
             f"print(json.dumps(b._measure({num_envs}, {steps}, {python_loop}, {horizon})))")
-    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True,
-                         env={"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                              "PATH": "/usr/bin:/bin"})
+    env = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"}
+    if tree is not None:
+        env["PYTHONPATH"] = str(tree)
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env,
+                         cwd=tree)
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _before_after(baseline: Path, rounds: int = 2) -> dict:
+    """B = 1024 in the baseline tree and in this one, alternately (same machine, same run)."""
+    here = Path(__file__).resolve().parents[1]
+    runs: dict[str, list[dict]] = {"before": [], "after": []}
+    for _ in range(rounds):
+        for side, tree in (("before", baseline), ("after", here)):
+            runs[side].append(_subprocess(1024, 200, horizon=EPISODES_HORIZON, tree=tree))
+    keys = ("agent_decisions_per_s", "agent_decisions_per_s_resets_included", "reset_ms_per_env")
+    best = {side: {k: (min if k == "reset_ms_per_env" else max)(r[k] for r in rs) for k in keys}
+            for side, rs in runs.items()}
+    return {"baseline_tree": str(baseline), "num_envs": 1024, "rounds": rounds, "best_of_rounds": best,
+            "after_over_before": {k: best["after"][k] / best["before"][k] for k in keys}, "runs": runs}
 
 
 def run(quick: bool = False) -> dict:
@@ -112,7 +135,10 @@ def run(quick: bool = False) -> dict:
     loop_b = 16 if quick else 64
     loop = _subprocess(loop_b, 20 if quick else 60, python_loop=True)
     vec = next(r for r in rows if r["num_envs"] == 64) if not quick else _subprocess(loop_b, 40)
+    baseline = os.environ.get("BENCH_SIM_BASELINE")
+    extra = {"before_after": _before_after(Path(baseline))} if baseline and not quick else {}
     return {
+        **extra,
         "scenario": SCENARIO,
         "targets": 2000,
         "results": rows,
