@@ -80,3 +80,16 @@ def test_wheel_trace_markdown_reads_a_summary():
     md = trace_markdown({"single": {"summary": s}})
     assert "| start wheel speeds [rpm] | +3000 / -3000 / +3000 |" in md
     assert "12.0 / 10.0" in md and "charge +1.0 / +2.0" in md
+
+
+def test_committed_table_pairs_both_simulators_and_its_verdicts_recompute():
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "results" / "crosscheck" / table.TABLE_JSON
+    if not path.exists():
+        pytest.skip("no committed transfer table yet (make crosscheck-table)")
+    rows = json.loads(path.read_text())["rows"]
+    assert {r["policy"] for r in rows} == {"random", "greedy"}
+    for r in rows:
+        assert len(r["ours"]["return"]) == len(r["bsk"]["return"]) >= 5, r["scenario"]
+        assert r["verdict"] == table.row_verdict(r), r["scenario"]
