@@ -200,3 +200,29 @@ def test_evaluation_fans_out_on_ray(local_ray, tmp_path):
                                    "--json", str(tmp_path / "e.json")])
     assert res.exit_code == 0, res.output
     assert "95 % CI over 4 episodes, 2 Ray tasks" in res.output and (tmp_path / "e.json").exists()
+
+
+def test_ray_evaluation_equals_single_process_for_every_factory_policy(local_ray, tmp_path):
+    """`eomarl eval --ray`: spread with the supervisor and --baselines give the numbers of the plain path."""
+    scenario = tmp_path / "short.toml"
+    scenario.write_text('num_targets = 300\nepisode_duration_s = 600.0\n')
+    common = ["eval", "--policy", "spread", "--supervisor", "--baselines", "--scenario", str(scenario),
+              "--episodes", "2", "--num-envs", "2", "--seed", "3"]
+    outs = {}
+    for tag, extra in (("plain", []), ("ray", ["--ray", "--chunk-episodes", "2"])):
+        res = CliRunner().invoke(app, [*common, *extra, "--json", str(tmp_path / f"{tag}.json")])
+        assert res.exit_code == 0, res.output
+        outs[tag] = json.loads((tmp_path / f"{tag}.json").read_text())
+    plain, on_ray = outs["plain"], outs["ray"]
+    assert on_ray["policy"] == plain["policy"] == "spread+supervisor" and on_ray["chunks"] == [{"episodes": 2,
+                                                                                               "seed": 3}]
+    rows = lambda r: [(b["policy"], b["per_episode"], b["failure_share"]) for b in [r, *r["baselines"]]]  # noqa: E731
+    assert rows(on_ray) == rows(plain)
+    assert [b["policy"] for b in on_ray["baselines"]] == ["random+supervisor", "greedy+supervisor",
+                                                          "resource-greedy+supervisor"]
+    from ground.experiments.ray_eval import evaluate_on_ray
+    from ground.rl.evaluate import evaluate
+
+    split = evaluate_on_ray("resource-greedy", scenario, episodes=3, seed=4, num_envs=2, chunk_episodes=2)
+    parts = [evaluate("resource-greedy", scenario, episodes=n, seed=s, num_envs=2) for n, s in ((2, 4), (1, 5))]
+    assert split["per_episode"]["return"] == [v for p in parts for v in p["per_episode"]["return"]]

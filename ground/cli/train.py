@@ -7,6 +7,7 @@ checkpoint) is printed as one red line and exits with status 2: never a tracebac
 
 from __future__ import annotations
 
+import contextlib
 import math
 from pathlib import Path
 
@@ -171,23 +172,24 @@ def eval_command(
     if on_ray and bound is not None:
         raise ConfigError("--bound needs the single-process evaluation (its episodes come from one seed); drop --ray")
     sup = load_config(flight_config).supervisor if (supervisor or flight_config is not None) else None
-    if on_ray and (sup is not None or baselines):
-        raise ConfigError("--supervisor and --baselines run in one process; drop --ray")
     kwargs = {"episodes": episodes, "seed": seed, "num_envs": num_envs, "supervisor": sup}
-    if on_ray:
+    play, session = evaluate, contextlib.nullcontext()
+    if on_ray:  # every policy (baselines too) fans out in the same chunks, hence on the same episodes
+        from functools import partial
+
         from ground.experiments.ray_eval import evaluate_on_ray
+        from ground.experiments.runner import ray_session
 
-        result = evaluate_on_ray(policy or run, scenario, episodes=episodes, seed=seed, num_envs=num_envs,
-                                 deterministic=not stochastic, which=checkpoint, chunk_episodes=chunk_episodes,
-                                 address=address, progress=_chunk_progress)
-    else:
-        result = evaluate(policy or run, scenario, deterministic=not stochastic, which=checkpoint, **kwargs)
-    if baselines and scenario is None:  # the run's own scenario
-        from ground.rl.checkpoint import load_policy
-        from sim import validate_config
+        play = partial(evaluate_on_ray, chunk_episodes=chunk_episodes, address=address, progress=_chunk_progress)
+        session = ray_session(address)  # one Ray for the policy and its baselines
+    with session:
+        result = play(policy or run, scenario, deterministic=not stochastic, which=checkpoint, **kwargs)
+        if baselines and scenario is None:  # the run's own scenario
+            from ground.rl.checkpoint import load_policy
+            from sim import validate_config
 
-        scenario = validate_config(load_policy(run, checkpoint).scenario_config)
-    others = [evaluate(name, scenario, **kwargs) for name in BASELINES if baselines and name != policy]
+            scenario = validate_config(load_policy(run, checkpoint).scenario_config)
+        others = [play(name, scenario, **kwargs) for name in BASELINES if baselines and name != policy]
     if json_out is None:
         tag = f"{result['scenario']}-seed{seed}-e{episodes}" + (f"-ray{chunk_episodes}" if on_ray else "")
         stem = (policy or Path(run).stem).replace(":", "-").replace("/", "-")

@@ -1,13 +1,16 @@
 """Evaluation fanned out on Ray: many episodes of one policy as parallel chunks (``eomarl eval --ray``).
 
 ``episodes`` are split into chunks of at most ``chunk_episodes``; chunk ``i`` is one Ray task
-(1 CPU) running :func:`ground.rl.evaluate.evaluate` for its share with seed ``seed + i``. The
-per-episode results are concatenated in chunk order, so the same (policy, scenario, episodes,
-seed, num_envs, chunk_episodes) always gives the same numbers, whatever the cluster's size
-or the order tasks finish in. (They differ from a single-process ``eomarl eval``, whose
-episodes all come from one seed.) The result has the layout of ``evaluate`` plus ``chunks``
-and ``ci95``: the half-width of the 95 % confidence interval of each metric's mean (Student t
-over episodes).
+(1 CPU) running :func:`ground.rl.evaluate.evaluate` for its share with seed ``seed + i``: the
+policy comes from the one factory (:func:`ground.policies.policy_factory`: every rule, bundle or
+checkpoint, with the flight supervisor when ``supervisor`` is set) and the episodes from the one
+runner (:func:`sim.rollout.run_episodes`). Chunk ``i`` is therefore exactly the single-process
+``eomarl eval`` of its episodes with seed ``seed + i``; with one chunk (``episodes <=
+chunk_episodes``) the numbers equal the single-process evaluation's. The per-episode results
+are concatenated in chunk order, so the same (policy, scenario, episodes, seed, num_envs,
+chunk_episodes, supervisor) always gives the same numbers, whatever the cluster's size or the
+order tasks finish in. The result has the layout of ``evaluate`` plus ``chunks`` and ``ci95``:
+the half-width of the 95 % confidence interval of each metric's mean (Student t over episodes).
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
+from flight.config import SupervisorConfig
 
 DEFAULT_CHUNK = 50
 
@@ -25,11 +30,31 @@ def chunk_sizes(episodes: int, chunk_episodes: int) -> list[int]:
     return [episodes // k + (i < episodes % k) for i in range(k)]
 
 
-def _chunk(policy, scenario, episodes: int, seed: int, num_envs: int, deterministic: bool, which: str) -> dict:
+def portable_policy(policy: str | Path) -> str:
+    """``policy`` as a name a worker in another directory resolves the same way.
+
+    Rule names stay; the path of ``bundle:PATH``, ``checkpoint:RUN`` or a run directory is made
+    absolute. An unknown ``name:value`` raises :class:`sim.config.ConfigError`.
+    """
+    from ground.policies import parse_policy
+    from interfaces.baselines import RULE_NAMES
+
+    text = str(policy)
+    if text in RULE_NAMES:
+        return text
+    kind, sep, value = text.partition(":")
+    if sep and kind in ("bundle", "checkpoint"):
+        parse_policy(text)
+        return f"{kind}:{Path(value).resolve()}"
+    return str(Path(text).resolve())
+
+
+def _chunk(policy, scenario, episodes: int, seed: int, num_envs: int, deterministic: bool, which: str,
+           supervisor) -> dict:
     from ground.rl.evaluate import evaluate
 
     return evaluate(policy, scenario, episodes=episodes, seed=seed, num_envs=num_envs, deterministic=deterministic,
-                    which=which)
+                    which=which, supervisor=supervisor)
 
 
 def evaluate_on_ray(
@@ -44,9 +69,15 @@ def evaluate_on_ray(
     address: str | None = None,
     num_cpus: int | None = None,
     progress=None,
+    supervisor: SupervisorConfig | None = None,
 ) -> dict:
-    """Evaluate ``policy`` (a run directory, or random | greedy with a scenario) on Ray; see the module
-    docstring. ``progress(done_chunks, total_chunks)`` is called as chunks finish."""
+    """Evaluate ``policy`` on Ray; see the module docstring.
+
+    ``policy``: a run directory or any name of :mod:`ground.policies` (random | greedy | spread |
+    resource-greedy | bundle:PATH | checkpoint:RUN; a rule needs ``scenario``). ``supervisor``:
+    pass every action through the flight supervisor with this config. ``progress(done_chunks,
+    total_chunks)`` is called as chunks finish.
+    """
     import ray
 
     from ground.experiments.aggregate import ci95
@@ -56,14 +87,13 @@ def evaluate_on_ray(
 
     if episodes < 1:
         raise ConfigError(f"episodes must be >= 1, got {episodes}")
-    if isinstance(policy, Path | str) and str(policy) not in ("random", "greedy"):
-        policy = str(Path(policy).resolve())  # workers may run in another directory
-    if isinstance(scenario, str) and scenario.endswith(".toml"):
+    policy = portable_policy(policy)  # workers may run in another directory
+    if isinstance(scenario, Path) or (isinstance(scenario, str) and scenario.endswith(".toml")):
         scenario = str(Path(scenario).resolve())
     sizes = chunk_sizes(episodes, chunk_episodes)
     with ray_session(address, num_cpus=num_cpus):
         task = ray.remote(num_cpus=1)(_chunk)
-        refs = [task.remote(policy, scenario, n, seed + i, num_envs, deterministic, which)
+        refs = [task.remote(policy, scenario, n, seed + i, num_envs, deterministic, which, supervisor)
                 for i, n in enumerate(sizes)]
         pending, done = list(refs), 0
         while pending:
@@ -81,7 +111,7 @@ def evaluate_on_ray(
     per_episode = {m: [v for p in parts for v in p["per_episode"][m]] for m in METRICS}
     first = parts[0]
     return {
-        **{k: first[k] for k in ("policy", "scenario", "deterministic")},
+        **{k: first[k] for k in ("policy", "scenario", "deterministic", "supervisor")},
         "episodes": episodes,
         "seed": seed,
         "num_envs": first["num_envs"],
@@ -90,4 +120,5 @@ def evaluate_on_ray(
         "mean": {m: float(np.mean(v)) for m, v in per_episode.items()},
         "std": {m: float(np.std(v)) for m, v in per_episode.items()},
         "ci95": {m: ci95(v) for m, v in per_episode.items()},
+        "failure_share": float(np.mean(np.asarray(per_episode["failures"]) > 0)),
     }
