@@ -147,3 +147,25 @@ def test_cli_errors_are_one_line(tmp_path):
         res = CliRunner().invoke(app, args)
         assert res.exit_code == 2, (args, res.output)
         assert message in res.output and "Traceback" not in res.output, (args, res.output)
+
+
+def test_report_table_shows_every_rule_baseline(tmp_path):
+    """`eomarl sweep report`: random, greedy, spread and resource-greedy columns from summary.csv."""
+    from types import SimpleNamespace
+
+    from rich.console import Console
+
+    from ground.cli.sweep import report_table
+    from ground.experiments.aggregate import SUMMARY_HEADER
+
+    values = {"condition": "single", "scenario": "single", "algo": "ppo", "n_seeds": "2", "final_return_mean": "5",
+              "final_return_std": "1", "final_return_ci95": "2", "random_return": "1.25", "greedy_return": "2.5",
+              "spread_return": "3.75", "resource_greedy_return": "4.125", "train_failure_rate": "0", "wall_s_mean": "9"}
+    summary = tmp_path / "summary.csv"
+    summary.write_text(",".join(SUMMARY_HEADER) + "\n" + ",".join(values.get(k, "") for k in SUMMARY_HEADER) + "\n")
+    console = Console(width=250, record=True)
+    console.print(report_table(SimpleNamespace(name="s", files={"summary": summary})))
+    text = console.export_text()
+    header = next(line for line in text.splitlines() if "condition" in line)
+    assert all(p in header for p in ("random", "greedy", "spread", "resource-greedy"))
+    assert all(v in text for v in ("1.25", "2.50", "3.75", "4.12"))

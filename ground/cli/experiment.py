@@ -35,7 +35,7 @@ def _num(text: str, spec: str = ".1f") -> str:
 def _run(name: str, config: str, jobs: int | None, out: Path | None, runs: Path | None, no_train: bool,
          address: str | None) -> None:
     from ground.experiments import load_study, run_study
-    from ground.experiments.aggregate import read_csv
+    from ground.experiments.aggregate import BASELINE_POLICIES, baseline_column, read_csv
 
     sweep = load_study(name, config)
     result = run_with_progress(
@@ -46,14 +46,14 @@ def _run(name: str, config: str, jobs: int | None, out: Path | None, runs: Path 
                   f"{sweep.total_env_steps or 0:,} env steps each, seeds {list(sweep.seeds)}; runs in {result.runs}, "
                   f"outputs in {result.out}")
     table = Table(title=f"{name}: final return (mean ± std over seeds, 95% CI)")
-    for col in ("condition", "algo", "seeds", "final return", "95% CI ±", "at 20k", "fail rate", "random", "greedy",
+    for col in ("condition", "algo", "seeds", "final return", "95% CI ±", "at 20k", "fail rate", *BASELINE_POLICIES,
                 "wall s"):
         table.add_column(col, justify="right" if col not in ("condition", "algo") else "left")
     for r in read_csv(result.files["summary"]):
         table.add_row(r["condition"], r["algo"], r["n_seeds"],
                       f"{_num(r['final_return_mean'])} ± {_num(r['final_return_std'])}", _num(r["final_return_ci95"]),
-                      _num(r["return_20k_mean"]), _num(r["train_failure_rate"], ".2f"), _num(r["random_return"]),
-                      _num(r["greedy_return"]), _num(r["wall_s_mean"], ".0f"))
+                      _num(r["return_20k_mean"]), _num(r["train_failure_rate"], ".2f"),
+                      *(_num(r.get(baseline_column(p))) for p in BASELINE_POLICIES), _num(r["wall_s_mean"], ".0f"))
     console.print(table)
     for path in result.figures:
         console.print(f"wrote {path}")

@@ -115,16 +115,16 @@ def run_with_progress(run, metric: str):
 
 def report_table(report) -> Table:
     """Final return per condition x algorithm: mean ± std, 95 % CI over seeds, baselines beside."""
-    from ground.experiments.aggregate import read_csv
+    from ground.experiments.aggregate import BASELINE_POLICIES, baseline_column, read_csv
 
     table = Table(title=f"sweep {report.name}: final return over seeds ({report.files['summary']})")
-    for col in ("condition", "algo", "seeds", "mean ± std", "95% CI", "random", "greedy", "fail rate", "wall s"):
+    for col in ("condition", "algo", "seeds", "mean ± std", "95% CI", *BASELINE_POLICIES, "fail rate", "wall s"):
         table.add_column(col, justify="left" if col in ("condition", "algo") else "right")
     for r in read_csv(report.files["summary"]):
         mean, std, ci = (float(r[k] or "nan") for k in ("final_return_mean", "final_return_std", "final_return_ci95"))
         table.add_row(r["condition"], r["algo"], r["n_seeds"], f"{_fmt(mean)} ± {_fmt(std)}",
                       f"[{_fmt(mean - ci)}, {_fmt(mean + ci)}]" if math.isfinite(ci) else "-",
-                      _fmt(r["random_return"]), _fmt(r["greedy_return"]), _fmt(r["train_failure_rate"]),
+                      *(_fmt(r.get(baseline_column(p))) for p in BASELINE_POLICIES), _fmt(r["train_failure_rate"]),
                       _fmt(r["wall_s_mean"], ".0f"))
     return table
 

@@ -254,6 +254,11 @@ BASELINE_POLICIES = ("random", "greedy", "spread", "resource-greedy")
 """The rules of :mod:`interfaces.baselines` whose returns every study and sweep reports."""
 
 
+def baseline_column(policy: str) -> str:
+    """The summary.csv column of a rule's mean episode return (``resource-greedy`` -> ``resource_greedy_return``)."""
+    return f"{policy.replace('-', '_')}_return"
+
+
 def baselines(trials: list[Trial], episodes: int, cache_dir: Path, log=print) -> list[tuple]:
     """Rule-baseline returns per condition (on the trials' own scenario configs), cached in
     ``cache_dir`` by scenario, episodes and simulator source hash."""
@@ -311,8 +316,7 @@ def summarise(trials: list[Trial], curves, baseline_rows) -> list[tuple]:
 
 SUMMARY_HEADER = ("condition", "scenario", "algo", "n_seeds", "env_steps", "final_return_mean", "final_return_std",
                   "final_return_ci95", "return_20k_mean", "return_20k_std", "drops_per_run", "train_failure_rate",
-                  "wall_s_mean", "wall_s_max", "random_return", "greedy_return", "spread_return",
-                  "resource_greedy_return")
+                  "wall_s_mean", "wall_s_max", *(baseline_column(p) for p in BASELINE_POLICIES))
 
 
 # ---------------------------------------------------------------------- coordination
