@@ -25,7 +25,7 @@ train``). Keys (all optional except ``algo``, ``scenario`` and ``seeds``)::
                        restarted this many times, from its last checkpoint, then reported)
     [early_stop]       scheduler = "none" | "asha" | "median", grace_env_steps (no trial is
                        stopped before it), reduction_factor = 3 (ASHA)
-    [baselines]        episodes = 32 (random and greedy episodes per scenario, for the report)
+    [baselines]        episodes = 32 (episodes of every rule baseline per scenario, for the report)
     [report]           curve_bins = 20
     [study]            paper studies only: title, reference (condition key), evaluate_actions,
                        eval_episodes (see :mod:`ground.experiments.studies`)
