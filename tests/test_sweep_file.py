@@ -169,3 +169,40 @@ def test_report_table_shows_every_rule_baseline(tmp_path):
     header = next(line for line in text.splitlines() if "condition" in line)
     assert all(p in header for p in ("random", "greedy", "spread", "resource-greedy"))
     assert all(v in text for v in ("1.25", "2.50", "3.75", "4.12"))
+
+
+def test_report_table_percent_of_bound_and_mismatches(tmp_path):
+    """`eomarl sweep report --bound`: % of bound on the bound's scenario, "-" elsewhere, one-line errors."""
+    import json
+    from types import SimpleNamespace
+
+    from rich.console import Console
+
+    from ground.cli.sweep import report_table
+    from ground.experiments.aggregate import SUMMARY_HEADER
+    from ground.planning.errors import PlanningError
+
+    rows = [{"condition": c, "scenario": c, "algo": "ppo", "n_seeds": "1", "final_return_mean": m,
+             "final_return_std": "0", "final_return_ci95": "", "train_failure_rate": "0", "wall_s_mean": "1"}
+            for c, m in (("single", "30"), ("cluster", "7"))]
+    summary = tmp_path / "summary.csv"
+    summary.write_text("\n".join([",".join(SUMMARY_HEADER), *(",".join(r.get(k, "") for k in SUMMARY_HEADER)
+                                                              for r in rows)]) + "\n")
+    report = SimpleNamespace(name="s", files={"summary": summary}, baseline_episodes=2)
+    bound = tmp_path / "bound.json"
+    bound.write_text(json.dumps({"scenario": "single", "seed": 0, "episodes": 3, "bound": [40.0, 20.0, 99.0]}))
+    console = Console(width=250, record=True)
+    console.print(report_table(report, bound))
+    lines = console.export_text().splitlines()
+    assert "% of bound" in next(line for line in lines if "condition" in line)
+    assert "100.0" in next(line for line in lines if "single" in line)  # 30 / mean(40, 20): the first 2 episodes
+    assert "100.0" not in next(line for line in lines if "cluster" in line)
+    for data, message in (({"scenario": "walker", "seed": 0, "bound": [1.0, 1.0]}, "for scenario 'walker'"),
+                          ({"scenario": "single", "seed": 0, "bound": [1.0]}, "covers 1 episodes, need 2"),
+                          ({"scenario": "single", "seed": 4, "bound": [1.0, 1.0]}, "for seed 4")):
+        bound.write_text(json.dumps(data))
+        with pytest.raises(PlanningError, match=message):
+            report_table(report, bound)
+    bound.write_text("not json")
+    with pytest.raises(PlanningError, match="not JSON"):
+        report_table(report, bound)

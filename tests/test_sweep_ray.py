@@ -89,6 +89,10 @@ def test_smoke_sweep_completes_writes_run_dirs_and_report(local_ray, tmp_path):
     assert [(r["condition"], r["n_seeds"]) for r in summary] == [("single,actor_lr=0.0005", "2"),
                                                                   ("single,actor_lr=0.001", "2")]
     assert all(r["final_return_ci95"] and r["greedy_return"] for r in summary)
+    bound = tmp_path / "bound.json"  # a bound of another scenario: one line, exit code 2
+    bound.write_text(json.dumps({"scenario": "walker", "seed": 0, "episodes": 2, "bound": [1.0, 1.0]}))
+    bad = CliRunner().invoke(app, ["sweep", "report", str(out), "--bound", str(bound)])
+    assert bad.exit_code == 2 and "is for scenario 'walker'" in bad.output and "Traceback" not in bad.output
     # eval works on any trial
     ev = CliRunner().invoke(app, ["eval", str(trials[0].run_dir), "--episodes", "2", "--num-envs", "2"])
     assert ev.exit_code == 0, ev.output

@@ -17,7 +17,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from ground.cli.common import console, friendly, input_dir, number, output_dir
+from ground.cli.common import console, friendly, input_dir, input_file, number, output_dir
 
 _friendly = friendly("finished trials and checkpoints are kept; rerun the same command to continue")
 
@@ -113,27 +113,68 @@ def run_with_progress(run, metric: str):
             holder["p"].stop()
 
 
-def report_table(report) -> Table:
-    """Final return per condition x algorithm: mean ± std, 95 % CI over seeds, baselines beside."""
+def bound_percent(rows: list[dict], bound_file: Path, episodes: int) -> list[str]:
+    """The "% of bound" cell of each summary row: 100 x its mean final return / the mean bound.
+
+    The bound file (``eomarl bound --json``) must be for the scenario of at least one row, seed 0
+    and cover ``episodes`` episodes (the sweep's rule-baseline episodes); rows of other scenarios
+    get "-". Raises :class:`ground.planning.errors.PlanningError` when no row matches.
+    """
+    import json
+
+    from ground.planning.bound import load_bounds, percent_of_bound
+    from ground.planning.errors import PlanningError
+
+    try:
+        scenario = json.loads(Path(bound_file).read_text()).get("scenario")
+    except (OSError, ValueError, AttributeError):
+        scenario = None  # load_bounds names the problem
+    if not isinstance(scenario, str):
+        load_bounds(bound_file, "", episodes, 0)  # not JSON, no bound list: load_bounds names the problem
+    if scenario not in {r["scenario"] for r in rows}:
+        raise PlanningError(f"bound file {bound_file} is for scenario {scenario!r}; the sweep's scenarios are "
+                            f"{', '.join(sorted({r['scenario'] for r in rows}))}")
+    bounds = load_bounds(bound_file, scenario, episodes, 0)
+    mean_bound = sum(bounds) / len(bounds)
+    cells = []
+    for r in rows:
+        final = float(r["final_return_mean"] or "nan")
+        cells.append(_fmt(percent_of_bound([final], [mean_bound]), ".1f")
+                     if r["scenario"] == scenario and math.isfinite(final) else "-")
+    return cells
+
+
+def report_table(report, bound_file: Path | None = None) -> Table:
+    """Final return per condition x algorithm: mean ± std, 95 % CI over seeds, baselines beside.
+
+    ``bound_file``: add a "% of bound" column (:func:`bound_percent`).
+    """
     from ground.experiments.aggregate import BASELINE_POLICIES, baseline_column, read_csv
 
+    rows = read_csv(report.files["summary"])
+    bound = bound_percent(rows, bound_file, report.baseline_episodes) if bound_file is not None else None
     table = Table(title=f"sweep {report.name}: final return over seeds ({report.files['summary']})")
-    for col in ("condition", "algo", "seeds", "mean ± std", "95% CI", *BASELINE_POLICIES, "fail rate", "wall s"):
+    for col in ("condition", "algo", "seeds", "mean ± std", "95% CI", *(["% of bound"] if bound else []),
+                *BASELINE_POLICIES, "fail rate", "wall s"):
         table.add_column(col, justify="left" if col in ("condition", "algo") else "right")
-    for r in read_csv(report.files["summary"]):
+    for i, r in enumerate(rows):
         mean, std, ci = (float(r[k] or "nan") for k in ("final_return_mean", "final_return_std", "final_return_ci95"))
         table.add_row(r["condition"], r["algo"], r["n_seeds"], f"{_fmt(mean)} ± {_fmt(std)}",
                       f"[{_fmt(mean - ci)}, {_fmt(mean + ci)}]" if math.isfinite(ci) else "-",
+                      *([bound[i]] if bound else []),
                       *(_fmt(r.get(baseline_column(p))) for p in BASELINE_POLICIES), _fmt(r["train_failure_rate"]),
                       _fmt(r["wall_s_mean"], ".0f"))
     return table
 
 
-def _print_report(sweep_dir: Path) -> None:
+def _print_report(sweep_dir: Path, bound_file: Path | None = None) -> None:
     from ground.experiments.report import write_report
 
     report = write_report(sweep_dir, log=lambda m: console.print(m))
-    console.print(report_table(report))
+    console.print(report_table(report, bound_file))
+    if bound_file is not None:
+        console.print(f"% of bound: mean final training return / mean bound of {bound_file} "
+                      f"({report.baseline_episodes} episodes, seed 0)")
     stopped = [n for n, s in report.states.items() if s == "stopped"]
     if stopped:
         console.print(f"{len(stopped)} trials were stopped early by the scheduler; their numbers cover the env steps "
@@ -189,10 +230,12 @@ def run_command(
 @_friendly
 def report_command(
     sweep_dir: Path = typer.Argument(..., help="a sweep directory (it holds sweep.json)"),
+    bound: Path = typer.Option(None, "--bound", help="eomarl bound --json file of a sweep scenario: adds % of bound"),
 ) -> None:
     """Table (mean ± std and 95 % CI over seeds, baselines beside) and learning curves of a sweep: CSV + PNG."""
     input_dir(sweep_dir, "SWEEP_DIR")
-    _print_report(sweep_dir)
+    input_file(bound, "--bound")
+    _print_report(sweep_dir, bound)
 
 
 def register(app: typer.Typer) -> None:
