@@ -51,6 +51,7 @@ from flight.runtime import FlightRuntime
 from interfaces.errors import EomarlError, SpecError
 from interfaces.mavlink.errors import SigningError
 from interfaces.mavlink.signing import SigningClock, load_key
+from interfaces.version import package_version
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_BUNDLE, EXIT_KEY, EXIT_STATE, EXIT_SOCKET = 0, 1, 2, 3, 4, 5, 6
 SHUTDOWN_GRACE_S = 5.0
@@ -90,6 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="eomarl-flight",
         description="Onboard autonomy runtime of one Earth-observation satellite (MAVLink 2, signed).",
     )
+    p.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--bundle", type=Path, metavar="DIR", help="policy bundle directory (eomarl export)")
     src.add_argument("--rule-policy", choices=sorted(RULE_POLICIES), help="built-in rule policy instead of a bundle")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import typer
 
 from ground.cli.common import OneLineErrors
+from interfaces.version import package_version
 
 app = typer.Typer(help="eomarl: autonomy for Earth-observation satellite constellations.", no_args_is_help=True,
                   pretty_exceptions_enable=False, cls=OneLineErrors)
@@ -27,6 +28,20 @@ def _register_optional() -> None:
 
 
 _register_optional()
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(f"eomarl {package_version()}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                 help="Print the installed version and exit."),
+) -> None:
+    """eomarl: autonomy for Earth-observation satellite constellations."""
 
 
 def main() -> None:
