@@ -15,7 +15,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 BENCHES = ("sim_bench", "train_bench", "bundle_bench", "flight_bench", "flight_flood", "sitl_bench", "bound_bench",
-           "sitl_realtime_bench", "bundle_tamper_bench", "link_fuzz_bench")
+           "sitl_realtime_bench", "bundle_tamper_bench", "link_fuzz_bench", "train_sigkill_bench")
 RESULTS = Path(__file__).parent / "results"
 
 
