@@ -92,6 +92,21 @@ def render() -> str:
                 f"in-process with the same bundle (overhead {sitl['overhead_ratio_inprocess_over_sitl']:.1f}×), "
                 f"{sitl['sitl_wall_s_including_startup']:.0f} s wall including start-up; decisions identical: "
                 f"{sitl['identical_decisions']}.", ""]
+    fuzz = _load("link_fuzz")
+    if fuzz:
+        c = fuzz["classes"]
+        hostile = sum(v["tried"] for k, v in c.items() if k != "valid")
+        out += [f"**Link fuzz** (`link_fuzz.json`, {_date(fuzz)}): {fuzz['frames']:,} generated frames through the "
+                f"flight link's verification, {hostile:,} hostile (forged, unsigned, replayed, reflected, "
+                f"future-dated, bit-flipped, truncated, random) of which {fuzz['hostile_accepted']} accepted; "
+                f"valid {c['valid']['accepted']:,} of {c['valid']['tried']:,} accepted; "
+                f"{fuzz['frames_per_s']:,} frames/s.", ""]
+    kill = _load("train_sigkill")
+    if kill:
+        out += [f"**Training under SIGKILL** (`train_sigkill.json`, {_date(kill)}): {kill['kills']} SIGKILLs and "
+                f"resumes over {kill['updates']} updates; every update logged once: "
+                f"{kill['every_update_logged_once']}, final weights equal an uninterrupted run's: "
+                f"{kill['final_weights_equal_uninterrupted']}.", ""]
     return "\n".join(out).rstrip() + "\n"
 
 
