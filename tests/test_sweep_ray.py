@@ -220,7 +220,8 @@ def test_ray_evaluation_equals_single_process_for_every_factory_policy(local_ray
     plain, on_ray = outs["plain"], outs["ray"]
     assert on_ray["policy"] == plain["policy"] == "spread+supervisor" and on_ray["chunks"] == [{"episodes": 2,
                                                                                                "seed": 3}]
-    rows = lambda r: [(b["policy"], b["per_episode"], b["failure_share"]) for b in [r, *r["baselines"]]]  # noqa: E731
+    rows = lambda r: [(b["policy"], b["per_episode"], b["failure_share"], b["duplicate_share"], b["captures_total"])  # noqa: E731
+                      for b in [r, *r["baselines"]]]
     assert rows(on_ray) == rows(plain)
     assert [b["policy"] for b in on_ray["baselines"]] == ["random+supervisor", "greedy+supervisor",
                                                           "resource-greedy+supervisor"]
@@ -230,3 +231,6 @@ def test_ray_evaluation_equals_single_process_for_every_factory_policy(local_ray
     split = evaluate_on_ray("resource-greedy", scenario, episodes=3, seed=4, num_envs=2, chunk_episodes=2)
     parts = [evaluate("resource-greedy", scenario, episodes=n, seed=s, num_envs=2) for n, s in ((2, 4), (1, 5))]
     assert split["per_episode"]["return"] == [v for p in parts for v in p["per_episode"]["return"]]
+    unique = sum(v for p in parts for v in p["per_episode"]["unique_captures"])
+    captures = sum(p["captures_total"] for p in parts)
+    assert split["captures_total"] == captures and split["duplicate_share"] == pytest.approx(1 - unique / captures)

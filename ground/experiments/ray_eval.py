@@ -84,6 +84,7 @@ def evaluate_on_ray(
     from ground.experiments.runner import ray_session
     from ground.rl.evaluate import METRICS
     from sim.config import ConfigError
+    from sim.rollout import duplicate_share, failure_share
 
     if episodes < 1:
         raise ConfigError(f"episodes must be >= 1, got {episodes}")
@@ -120,5 +121,8 @@ def evaluate_on_ray(
         "mean": {m: float(np.mean(v)) for m, v in per_episode.items()},
         "std": {m: float(np.std(v)) for m, v in per_episode.items()},
         "ci95": {m: ci95(v) for m, v in per_episode.items()},
-        "failure_share": float(np.mean(np.asarray(per_episode["failures"]) > 0)),
+        "failure_share": failure_share(per_episode),
+        "duplicate_share": duplicate_share({"captures": np.array([p["captures_total"] for p in parts]),
+                                            "unique_captures": np.array(per_episode["unique_captures"])}),
+        "captures_total": float(sum(p["captures_total"] for p in parts)),
     }

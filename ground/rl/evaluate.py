@@ -44,7 +44,7 @@ def evaluate(
 
         {"policy", "scenario", "episodes", "seed", "num_envs", "deterministic", "supervisor",
          "per_episode": {metric: [..]}, "mean": {metric: x}, "std": {metric: x},
-         "failure_share", "duplicate_share"}
+         "failure_share", "duplicate_share", "captures_total"}
 
     with metrics return, unique_captures, priority_captured, downlinked_gb, failures, steps.
     """
@@ -81,6 +81,7 @@ def evaluate(
         "std": {m: float(np.std(v)) for m, v in per_episode.items()},
         "failure_share": failure_share(result),
         "duplicate_share": duplicate_share(result),
+        "captures_total": float(np.sum(result["captures"])),
     }
 
 
