@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from flight.errors import StateError
+from interfaces.fileio import write_bytes_atomic
 from interfaces.mavlink.dialect import Mode, SafeModeReason
 
 STATE_FORMAT = "eomarl-flight-state"
@@ -270,24 +271,10 @@ class StateStore:
         body = state.to_json()
         body["sha256"] = checksum(body)
         blob = (json.dumps(body, separators=(",", ":")) + "\n").encode("utf-8")
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
         try:
             if self.path.exists():
                 self._keep_backup()
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_CLOEXEC", 0), 0o600)
-            try:
-                os.write(fd, blob)
-                if self.fsync:
-                    os.fsync(fd)
-            finally:
-                os.close(fd)
-            os.replace(tmp, self.path)
-            if self.fsync:
-                dfd = os.open(self.path.parent, os.O_RDONLY)
-                try:
-                    os.fsync(dfd)
-                finally:
-                    os.close(dfd)
+            write_bytes_atomic(self.path, blob, mode=0o600, fsync=self.fsync)
         except OSError:
             self.write_errors += 1
             return False

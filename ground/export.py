@@ -56,7 +56,7 @@ import torch.nn as nn
 from flight import policy as flight_policy
 from flight.bundle_trust import TrustStore
 from ground.bundle_signing import SigningKey, resolve_signing_key, sign_bundle
-from ground.io import replace_dir
+from ground.io import replace_dir, write_bytes_atomic
 from interfaces.actions import Action, action_names
 from interfaces.errors import EomarlError
 from interfaces.observation import ObservationSpec, get_spec, global_state
@@ -351,10 +351,7 @@ def _selftest(obs: np.ndarray, mask: np.ndarray, logits: np.ndarray) -> dict:
 
 
 def _write(path: Path, data: bytes) -> None:
-    with open(path, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
+    write_bytes_atomic(path, data)
 
 
 def export_policy(policy: PolicyLike, out: str | Path, *, source_run: str = "", source_checkpoint: str = "",

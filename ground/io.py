@@ -2,29 +2,18 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
+
+from interfaces import fileio
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    """Atomically replace ``path`` with ``data`` (a reader sees the old or the new file, never half)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Atomically replace ``path`` with ``data`` (a reader sees the old or the new file, never half);
+    parent directories are created."""
+    fileio.write_bytes_atomic(path, data, make_parents=True)
 
 
 def write_json_atomic(path: str | Path, obj) -> None:
@@ -54,9 +43,4 @@ def replace_dir(tmp: Path, out: Path) -> None:
     os.replace(tmp, out)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
-    with contextlib.suppress(OSError):  # make the rename durable
-        fd = os.open(out.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+    fileio.fsync_directory(out.parent)

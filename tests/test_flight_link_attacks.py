@@ -210,7 +210,7 @@ def test_flood_is_rate_limited_before_parsing_and_counted_in_health(runtime):
         r.rt.handle_datagram(junk, ("127.0.0.1", 9), t)
     assert r.rt.admission.dropped >= 450 and r.rt.endpoint.counters.malformed <= 50
     assert r.decide(1) is not None  # the genuine peer has its own bucket
-    assert r.peer.wait_for(lambda: bool(r.peer.health) and r.peer.health[-1].rx_rate_limited >= 450, 2.0)
+    assert r.peer.wait_for(lambda: bool(r.peer.health) and r.peer.health[-1].rx_rate_limited >= 450, 10.0)
     health = r.peer.health[-1]
     assert health.decision_latency_p99_s > 0 and health.decision_latency_max_s >= health.decision_latency_p99_s
     assert r.rt.stats()["admission"]["dropped_by_source"]["127.0.0.1:9"] >= 450

@@ -43,8 +43,8 @@ Policy contract (:func:`load_policy` -> :class:`LoadedPolicy`):
 
 from __future__ import annotations
 
+import io
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,6 +53,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from ground.io import write_bytes_atomic
 from ground.rl import state_tree
 from interfaces.errors import EomarlError
 from interfaces.observation import global_state
@@ -78,34 +79,15 @@ class CheckpointVersionError(CheckpointError):
 
 # ------------------------------------------------------------------------ files
 def atomic_save(obj: Any, path: Path) -> None:
-    """``torch.save`` to a temporary file beside ``path``, fsync, then ``os.replace`` onto it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    try:  # make the rename itself durable
-        fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    except OSError:
-        pass
+    """``torch.save`` into memory, then :func:`ground.io.write_bytes_atomic` (fsync, rename, fsync dir)."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    """Atomically replace ``path`` with ``text`` (UTF-8)."""
+    write_bytes_atomic(path, text.encode("utf-8"))
 
 
 def checkpoint_path(run_or_file: str | Path, which: str = "last") -> Path:

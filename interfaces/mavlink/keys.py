@@ -20,6 +20,7 @@ import stat
 from pathlib import Path
 from typing import Literal
 
+from interfaces.fileio import write_bytes_atomic
 from interfaces.mavlink.errors import SigningError
 from interfaces.mavlink.generated import eomarl as mavlink
 
@@ -117,26 +118,13 @@ def write_key_file(
     else:
         raise SigningError(f"key file format must be 'hex' or 'raw', got {fmt!r}")
     path = Path(path)
-    target = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp") if overwrite else path
     try:
-        fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o600)
+        write_bytes_atomic(path, data, mode=0o600, exclusive=not overwrite)  # exactly 0600 whatever the umask
     except FileExistsError:
         raise SigningError(
             f"signing key file {path} already exists (pass overwrite=True to replace it)"
         ) from None
     except OSError as exc:
-        raise SigningError(f"cannot create signing key file {path}: {exc.strerror}") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            os.fchmod(f.fileno(), 0o600)  # exactly 0600 whatever the umask
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        if overwrite:
-            os.replace(target, path)
-    except OSError as exc:
-        if overwrite:
-            target.unlink(missing_ok=True)
         raise SigningError(f"cannot write signing key file {path}: {exc.strerror}") from None
     return key
 

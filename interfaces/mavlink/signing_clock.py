@@ -10,12 +10,12 @@ far, rewritten (atomically) only when it is about to be reached.
 from __future__ import annotations
 
 import json
-import os
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+from interfaces.fileio import write_bytes_atomic
 from interfaces.mavlink.errors import SigningError
 
 SIGNING_EPOCH_UNIX_S = 1_420_070_400
@@ -151,13 +151,7 @@ class SigningClock:
     @staticmethod
     def _write_state(path: Path, reserved: int) -> None:
         blob = json.dumps({"format": _STATE_FORMAT, "version": 1, "reserved_timestamp_10us": reserved})
-        tmp = path.with_name(f".{path.name}.tmp")
         try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_CLOEXEC", 0), 0o600)
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(blob + "\n")
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
+            write_bytes_atomic(path, (blob + "\n").encode("utf-8"), mode=0o600)
         except OSError as exc:
             raise SigningError(f"cannot persist signing clock state {path}: {exc.strerror}") from None
