@@ -125,7 +125,10 @@ def satellite_telemetry(tel: SatelliteTelemetry, env: int, sat: int) -> Satellit
 
 
 def supervised(factory: PolicyFactory, config: SupervisorConfig) -> PolicyFactory:
-    """Wrap a factory so every proposal passes one flight supervisor per satellite.
+    """Wrap a factory so every proposal passes one flight supervisor per (env, satellite).
+
+    A supervisor remembers the previous snapshot of its satellite (measured load), exactly as the
+    one on board does, so each satellite of each parallel env has its own.
 
     The env's observation and action mask are ``encode`` / ``action_mask`` of the very telemetry
     handed to the supervisor (the simulator calls the same encoder), so they are not recomputed.
@@ -134,7 +137,7 @@ def supervised(factory: PolicyFactory, config: SupervisorConfig) -> PolicyFactor
 
     def build(env: VectorConstellation) -> PolicyFn:
         inner = factory(env)
-        supervisors = [Supervisor(env.spec, config) for _ in range(env.n)]
+        supervisors = [[Supervisor(env.spec, config) for _ in range(env.n)] for _ in range(env.num_envs)]
 
         def act(obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
             proposed = np.asarray(inner(obs, mask), dtype=np.int64)
@@ -142,7 +145,7 @@ def supervised(factory: PolicyFactory, config: SupervisorConfig) -> PolicyFactor
             out = proposed.copy()
             for b in range(proposed.shape[0]):
                 for n in range(proposed.shape[1]):
-                    verdict = supervisors[n].review(satellite_telemetry(tel, b, n), mask[b, n],
+                    verdict = supervisors[b][n].review(satellite_telemetry(tel, b, n), mask[b, n],
                                                     int(proposed[b, n]), obs=obs[b, n])
                     out[b, n] = verdict.action
             return out

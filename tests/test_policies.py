@@ -115,3 +115,17 @@ def test_baselines_command_writes_the_table(tmp_path):
     data = json.loads((tmp_path / "baselines.json").read_text())
     assert [(r["policy"], r["supervisor"]) for r in data["rows"]][:2] == [("random", False), ("random", True)]
     assert len(data["rows"]) == 8 and "| single | spread | yes |" in (tmp_path / "baselines.md").read_text()
+
+
+def test_supervised_envs_do_not_share_supervisor_state():
+    """A supervisor remembers the last snapshot (measured load): each env needs its own, so env 0 of
+    a batch of two plays exactly as env 0 alone (child 0 of the same seed sequence)."""
+    from pathlib import Path
+
+    stress = Path(__file__).resolve().parents[1] / "ground" / "configs" / "scenarios" / "cluster-random-limited-battery.toml"
+    scenario = str(stress)
+    _, factory = policy_factory("greedy", supervisor=SupervisorConfig())
+    pair = run_episodes(scenario, factory, 2, seed=5, num_envs=2)
+    alone = run_episodes(scenario, factory, 1, seed=5, num_envs=1)
+    for key in ("return", "unique_captures", "failures", "steps", "sim_time_s"):
+        assert pair[key][0] == alone[key][0], key
