@@ -66,6 +66,13 @@ def _one_line_error(args, *needles):
     (["sim", "dump", "single", "--out", "/dev/null/x.toml"], ["--out", "not a directory"]),
     (["bound", "single", "--time-limit", "0"], ["--time-limit must be > 0"]),
     (["bound", "single", "--workers", "0"], ["--workers must be >= 1"]),
+    (["crosscheck", "physics", "--out", "/dev/null/x"], ["--out", "not a directory"]),
+    (["crosscheck", "physics", "--targets", "0"], ["--targets must be >= 1"]),
+    (["crosscheck", "physics", "--seed", "-1"], ["--seed must be >= 0"]),
+    (["crosscheck", "transfer", "--bundle", "/nonexistent/bundle"], ["--bundle", "no such directory"]),
+    (["crosscheck", "trace", "--wheel-rpm", "nan", "0", "0"], ["--wheel-rpm must be a finite number"]),
+    (["crosscheck", "table", "--out", "/dev/null/x"], ["--out", "not a directory"]),
+    (["crosscheck", "setup", "--cache", "/dev/null/x"], ["--cache", "not a directory"]),
     (["no-such-command"], ["No such command"]),
 ])
 def test_bad_option_is_one_line_exit_2(args, needles):

@@ -122,7 +122,8 @@ def test_supervised_envs_do_not_share_supervisor_state():
     a batch of two plays exactly as env 0 alone (child 0 of the same seed sequence)."""
     from pathlib import Path
 
-    stress = Path(__file__).resolve().parents[1] / "ground" / "configs" / "scenarios" / "cluster-random-limited-battery.toml"
+    configs = Path(__file__).resolve().parents[1] / "ground" / "configs"
+    stress = configs / "scenarios" / "cluster-random-limited-battery.toml"
     scenario = str(stress)
     _, factory = policy_factory("greedy", supervisor=SupervisorConfig())
     pair = run_episodes(scenario, factory, 2, seed=5, num_envs=2)
