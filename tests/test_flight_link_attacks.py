@@ -11,6 +11,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flight.config import FlightConfig, replace
@@ -204,7 +205,8 @@ def test_ground_safe_mode_survives_a_truncated_state_file(runtime, tmp_path):
 def test_flood_is_rate_limited_before_parsing_and_counted_in_health(runtime):
     r = runtime(link={"source_rate_hz": 100.0, "source_burst": 20, "total_rate_hz": 100000.0})
     assert r.peer.handshake() is not None
-    junk = b"\xfd" + os.urandom(60)
+    # seeded junk with no second MAVLink start byte (0xfd / 0xfe): one malformed frame per admitted datagram
+    junk = b"\xfd" + bytes(np.random.default_rng(0).integers(0, 0xFD, 60, dtype=np.uint8))
     t = time.perf_counter()
     for _ in range(500):  # one source, far above its rate: dropped unread
         r.rt.handle_datagram(junk, ("127.0.0.1", 9), t)
