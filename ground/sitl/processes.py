@@ -159,6 +159,11 @@ class FlightProcess:
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
 
+    def freeze(self) -> None:
+        """SIGSTOP: the process keeps what it has received but runs no further (until killed)."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGSTOP)
+
     def kill(self) -> None:
         """SIGKILL (the fault): no clean shutdown, the state file is what survives."""
         if self.alive():

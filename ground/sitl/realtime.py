@@ -15,9 +15,10 @@ times faster). For decision ``n`` at mission time ``t_n`` the harness
    and counts a *missed decision*; a command for it that arrives later is a *late decision*,
    acknowledged REJECTED (STALE) with the action actually executed.
 
-Kills (``kill=sat-I@Ts``) land in the middle of a decision: right after the snapshot of the
-first decision at or after mission time T went to satellite I, the process is SIGKILLed and
-restarted at once; time keeps running while it starts, so every decision until it answers
+Kills (``kill=sat-I@Ts``) land in the middle of a decision: the process of satellite I is
+stopped (SIGSTOP) just before the snapshot of the first decision at or after mission time T goes
+out to it, then SIGKILLed, so it always dies holding that request unanswered (however fast the
+machine); it is restarted at once; time keeps running while it starts, so every decision until it answers
 again is missed. Forged frames (``forge=N``) are sent without waiting for their rejection.
 
 When the harness itself falls behind (a slow step, a loaded machine), it does not wait and the
@@ -157,8 +158,11 @@ class RealtimeDecider:
         self.log.late.append(np.zeros(self.n, dtype=bool))
         killed = []
         for i, tel in enumerate(tels):
+            due_kills = [kl for kl in self.kills_pending if kl.sat_id == i and now_s >= kl.mission_time_s]
+            if due_kills:  # stopped first, so the kill lands with this snapshot received and unanswered
+                self.procs[i].freeze()
             self.peers[i].send_snapshot(tel, seq)
-            for kill in [kl for kl in self.kills_pending if kl.sat_id == i and now_s >= kl.mission_time_s]:
+            for kill in due_kills:
                 self.kills_pending.remove(kill)
                 self._kill(kill, seq)
                 killed.append(kill.sat_id)
