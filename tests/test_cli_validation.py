@@ -38,6 +38,8 @@ def _one_line_error(args, *needles):
     (["sitl", "--seed", "abc"], ["--seed"]),
     (["sitl", "--bundle", "/nonexistent/bundle"], ["--bundle", "no such directory"]),
     (["sitl", "--faults", "loss=2"], ["probability"]),
+    (["sitl"], ["give exactly one policy", "--rule-policy"]),
+    (["sitl", "--bundle", ".", "--rule-policy", "greedy"], ["give exactly one policy"]),
     (["train", "--algo", "ppo", "--scenario", "single", "--out", "/dev/null/x"], ["--out", "not a directory"]),
     (["train", "--algo", "ppo", "--scenario", "single", "--steps", "0"], ["--steps must be >= 1"]),
     (["train", "--algo", "ppo", "--scenario", "single", "--num-envs", "0"], ["--num-envs must be >= 1"]),

@@ -145,6 +145,15 @@ def test_bundle_mission_matches_in_process(tmp_path):
     assert np.array_equal(_actions(res.episodes), _actions(ref))
     assert res.episodes[0].stats["return"] == ref[0].stats["return"]
     assert set(res.exit_codes.values()) == {0}
+    # the same 4-satellite bundle on a 1-satellite scenario is refused before anything flies
+    from typer.testing import CliRunner
+
+    from ground.cli import app
+
+    bad = CliRunner().invoke(app, ["sitl", "--bundle", str(bundle), "--scenario", "single",
+                                   "--out", str(tmp_path / "single")])
+    assert bad.exit_code == 2 and "has 4 satellite(s), scenario single has 1" in " ".join(bad.output.split())
+    assert not (tmp_path / "single" / "sitl").exists()
 
 
 def test_ground_client_attaches_and_watches_heartbeat_live(tmp_path, monkeypatch):

@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
+from flight.rules import RULE_POLICIES
 from ground.cli.common import console, fail, input_dir, number, output_dir
 from ground.cli.errors import OptionError
 from interfaces.errors import EomarlError
@@ -18,7 +19,8 @@ CLOCKS = ("lockstep", "realtime")
 def sitl_command(
     scenario: str = typer.Option("cluster", help="scenario preset or .toml"),
     bundle: Path | None = typer.Option(None, help="policy bundle directory (eomarl export)"),
-    rule_policy: str | None = typer.Option(None, help="built-in rule policy instead of a bundle: greedy|charge"),
+    rule_policy: str | None = typer.Option(None, help="built-in rule policy instead of a bundle: "
+                                           + " | ".join(sorted(RULE_POLICIES))),
     seed: int = typer.Option(0, help="seed of the episodes and of the fault injector (>= 0)"),
     episodes: int = typer.Option(1, help="episodes to fly (>= 1)"),
     faults: str = typer.Option("", help="e.g. loss=0.1,delay=50ms,dup=0.05,reorder=0.05,corrupt=0.01,"
@@ -86,10 +88,13 @@ def _run(scenario, bundle, rule_policy, seed, episodes, faults, clock, speed, re
     from sim import get_scenario
 
     clock, speed = _check(seed, episodes, clock, speed, realtime, deadline, decision_timeout, inprocess, bundle, out)
-    if bundle is None and rule_policy is None:
-        rule_policy = "greedy"
     spec = FaultSpec.parse(faults)
+    if (bundle is None) == (rule_policy is None):
+        fail("give exactly one policy: --bundle DIR (eomarl export) or --rule-policy NAME "
+             f"({', '.join(sorted(RULE_POLICIES))})")
     cfg = get_scenario(scenario)
+    if bundle is not None:
+        _check_bundle_fits(bundle, cfg)
     policy = str(bundle) if bundle is not None else f"rule:{rule_policy}"
     mode = "in-process" if inprocess else ("lockstep" if clock == "lockstep" else f"real time x{speed:g}")
     ref_records = None
@@ -109,6 +114,17 @@ def _run(scenario, bundle, rule_policy, seed, episodes, faults, clock, speed, re
                           policy=policy, reference=ref_records)
     write_report(out, report, records, cfg.k, scenario=cfg, event_logs=sitl.event_logs if sitl else None)
     _print(report, cfg.name, mode, out)
+
+
+def _check_bundle_fits(bundle: Path, cfg) -> None:
+    """A bundle flies only the constellation it was exported for (as ``eomarl eval`` requires)."""
+    from flight.bundle_manifest import read_manifest
+    from ground.bundle_signing import ground_trust
+
+    satellites = read_manifest(bundle, ground_trust())["satellites"]
+    if len(satellites) != cfg.num_satellites:
+        fail(f"--bundle {bundle} has {len(satellites)} satellite(s), scenario {cfg.name} has "
+             f"{cfg.num_satellites}: export a bundle for this scenario")
 
 
 def _print(report: dict, name: str, mode: str, out: Path) -> None:
