@@ -1,6 +1,9 @@
 """The claim table: the neighbours' intents a satellite holds, with replay and staleness checks.
 
-Each sender has at most one claim, its newest accepted intent. An offered intent is
+Per sender the table holds the intents accepted from it that still stand: not expired, and not
+superseded by a newer intent a decision can see (:func:`interfaces.intent.standing_claims`: a newer
+intent supersedes the sender's claims whose capture was still ahead when it was sent). A decision
+sees them through :meth:`interfaces.intent.NeighbourClaims.from_intents`. An offered intent is
 
 - *replayed* when its sequence number is not newer than the last one accepted from that sender
   (the sequence floor is kept after the claim expires, so an old intent can never come back);
@@ -21,7 +24,7 @@ import enum
 
 import numpy as np
 
-from interfaces.intent import DEFAULT_CLAIM_GRACE_S, Intent, NeighbourClaims
+from interfaces.intent import CLAIMS_PER_SENDER, DEFAULT_CLAIM_GRACE_S, Intent, NeighbourClaims, standing_claims
 from interfaces.mavlink.intents import IntentFrame
 from interfaces.mavlink.tasking import IntentCounters
 from interfaces.telemetry import SatelliteTelemetry
@@ -70,8 +73,8 @@ class ClaimTable:
         self.grace_s = float(grace_s)
         self.max_senders = max_senders
         self.counters = counters if counters is not None else IntentCounters()
-        self.held: dict[int, IntentFrame] = {}
-        """Sender -> its newest accepted intent that has not expired."""
+        self.held: dict[int, list[IntentFrame]] = {}
+        """Sender -> its accepted intents that have not expired, oldest first."""
         self.floor: dict[int, int] = {}
         """Sender -> the sequence number of the last intent accepted from it."""
         self.now_s: float | None = None
@@ -84,9 +87,16 @@ class ClaimTable:
         if self.now_s is not None and now_s < self.now_s:
             self.held.clear()
         self.now_s = float(now_s)
-        for sender in [s for s, f in self.held.items() if f.intent.expires_s(self.grace_s) < now_s]:
-            del self.held[sender]
-            self.counters.expired += 1
+        for sender, frames in list(self.held.items()):
+            # intents sent before now are seen by every later decision: what they supersede is gone
+            seen = standing_claims(f.intent for f in frames if f.intent.sent_time_s < now_s)
+            standing = [f for f in frames if f.intent.sent_time_s >= now_s or f.intent in seen]
+            live = [f for f in standing if f.intent.expires_s(self.grace_s) >= now_s]
+            self.counters.expired += len(standing) - len(live)
+            if live:
+                self.held[sender] = live
+            else:
+                del self.held[sender]
 
     def offer(self, frame: IntentFrame) -> Offer:
         """Check one received intent and keep it when it is new and live (see the module docstring)."""
@@ -102,7 +112,7 @@ class ClaimTable:
             self.counters.stale += 1
             return Offer.STALE
         self.floor[intent.sender] = frame.seq
-        self.held[intent.sender] = frame
+        self.held[intent.sender] = [*self.held.get(intent.sender, []), frame][-2 * CLAIMS_PER_SENDER :]
         self.counters.accepted += 1
         return Offer.ACCEPTED
 
@@ -113,7 +123,7 @@ class ClaimTable:
         target counts only where its sender wins (:func:`interfaces.intent.claim_beats`).
         """
         self.observe_time(now_s)
-        earlier = [f.intent for f in self.held.values() if f.intent.sent_time_s < now_s]
+        earlier = [f.intent for frames in self.held.values() for f in frames if f.intent.sent_time_s < now_s]
         return NeighbourClaims.from_intents(earlier, self.own_id, self.grace_s, own_intent)
 
     def decision_claims(self, tel: SatelliteTelemetry) -> NeighbourClaims:

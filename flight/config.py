@@ -80,8 +80,8 @@ capacity / limit. Example with every default::
     bind = "127.0.0.1:0"          # our inter-satellite socket HOST:PORT
     neighbours = []               # neighbours' inter-satellite sockets "HOST:PORT" (or the relay's)
     key_file = ""                 # the constellation's inter-satellite signing key (required when enabled)
-    claim_grace_s = 60.0          # a neighbour's claim expires this long after its expected capture
-    max_senders = 256             # claims kept at most (one per sender)
+    claim_grace_s = 150.0         # a neighbour's claim expires this long after its expected capture
+    max_senders = 256             # senders whose claims are kept at most
 
     [files]
     state_file = ""               # "" : no state file (overridden by --state-file)
@@ -259,7 +259,7 @@ class IntentConfig:
     """HOST:PORT of each neighbour's inter-satellite socket (or of the link relay)."""
     key_file: str = ""
     """The constellation's 32-byte inter-satellite signing key (``eomarl keys``' format, mode 0600)."""
-    claim_grace_s: float = field(default=60.0, metadata=_range(0.0, 86_400.0))
+    claim_grace_s: float = field(default=150.0, metadata=_range(0.0, 86_400.0))
     """A claim expires this long after its expected capture time [s]."""
     max_senders: int = field(default=256, metadata=_range(1, 256))
     """Claims kept at most (one per sender); intents of further senders are refused as stale."""

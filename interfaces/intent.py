@@ -2,9 +2,12 @@
 
 A satellite that starts a capture broadcasts an :class:`Intent` (the target it is going to
 image and when it expects the image) to its neighbours over the inter-satellite link. A
-receiver keeps, per sender, the newest intent it has heard (a newer one of the same sender
-supersedes it) as a *claim* on that target; a claim expires ``grace`` seconds after its
-expected capture time (default :data:`DEFAULT_CLAIM_GRACE_S`).
+receiver keeps the intents it has heard as *claims* on those targets; a claim expires ``grace``
+seconds after its expected capture time (default :data:`DEFAULT_CLAIM_GRACE_S`). A newer intent
+of the same sender supersedes that sender's claims whose capture was still ahead when it was sent
+(the sender changed its mind), not the ones already due (the sender has imaged those targets:
+they stay claimed until they expire, so a neighbour does not image them again); a receiver keeps
+at most :data:`CLAIMS_PER_SENDER` claims per sender, the newest.
 
 Two satellites that announce the same target conflict; a receiver *yields* to a neighbour's
 claim only where that neighbour wins the conflict (:func:`claim_beats`: the earlier expected
@@ -30,11 +33,16 @@ import numpy as np
 from interfaces.errors import SpecError
 from interfaces.time_features import TIME_HIGH, time_feature
 
-DEFAULT_CLAIM_GRACE_S = 60.0
-"""A claim stays active this long after its expected capture time [s] (covers a capture that
-fires a few ticks late, or a neighbour's clock a little off), then expires."""
+DEFAULT_CLAIM_GRACE_S = 150.0
+"""A claim stays active this long after its expected capture time [s]: longer than the longest
+target access window of the paper's 500 km orbit (132 s), so a target a neighbour has imaged
+stays claimed until it has left every neighbour's view; it also covers a capture a few ticks
+late or a neighbour's clock a little off."""
 CLAIM_TIE_S = 1.0
 """Expected capture times closer than this [s] (the simulator's event tick) are a tie: the lower id wins."""
+CLAIMS_PER_SENDER = 8
+"""Claims a receiver keeps per sender: its capture in progress and the ones it made within the grace
+(a capture every 10-40 s against the grace)."""
 
 
 def claim_beats(
@@ -90,18 +98,34 @@ class Intent:
         return float(self.capture_time_s) + float(grace_s)
 
 
+def standing_claims(intents: Iterable[Intent]) -> list[Intent]:
+    """The claims one sender's ``intents`` leave standing after the last of them, oldest first.
+
+    In the order sent, each intent supersedes the earlier ones whose capture was still ahead when
+    it was sent (the sender changed its mind); the ones already due stay (it imaged those targets).
+    At most the newest :data:`CLAIMS_PER_SENDER` are kept. Expiry is the caller's (it needs a time).
+    """
+    kept: list[Intent] = []
+    for intent in sorted(intents, key=lambda i: i.sent_time_s):
+        kept = [i for i in kept if i.capture_time_s <= intent.sent_time_s]
+        kept.append(intent)
+    return kept[-CLAIMS_PER_SENDER:]
+
+
 @dataclass(frozen=True)
 class NeighbourClaims:
     """The claim table one or more receivers hold: one row per sender, batch shape ``S``.
 
-    ``target_id`` S+(M,) int64 (-1: no claim from that sender), ``capture_time_s`` S+(M,) the
-    expected capture times [s], ``expires_s`` S+(M,) when each claim stops counting [s]. ``M``
-    is the number of senders (the simulator uses all N satellites; a receiver's own row stays -1).
+    ``target_id`` S+(M,) int64 (-1: an empty row), ``capture_time_s`` S+(M,) the expected capture
+    times [s], ``expires_s`` S+(M,) when each claim stops counting [s], ``sender`` S+(M,) or (M,)
+    the claiming satellite of each row (None: row m is satellite m's). ``M`` rows: the simulator
+    holds :data:`CLAIMS_PER_SENDER` per satellite (a receiver's own rows stay -1).
     """
 
     target_id: np.ndarray
     capture_time_s: np.ndarray
     expires_s: np.ndarray
+    sender: np.ndarray | None = None
 
     @classmethod
     def empty(cls, batch: tuple[int, ...] = (), senders: int = 1) -> NeighbourClaims:
@@ -119,21 +143,18 @@ class NeighbourClaims:
     ) -> NeighbourClaims:
         """One receiver's table (batch shape ``()``) from the intents it received, in any order.
 
-        The newest intent (largest ``sent_time_s``) of each sender supersedes its older ones;
-        intents ``own_id`` sent are ignored (a satellite does not defer to itself). With
-        ``own_intent`` (the receiver's capture in progress, sender = its id) a claim on the same
-        target is kept only where it wins (:func:`claim_beats`).
+        Per sender, the claims its intents leave standing (:func:`standing_claims`). Intents
+        ``own_id`` sent are ignored (a satellite does not defer to itself). With ``own_intent``
+        (the receiver's capture in progress, sender = its id) a claim on the same target is kept
+        only where it wins (:func:`claim_beats`).
         """
         if not np.isfinite(grace_s) or grace_s < 0:
             raise SpecError(f"claim grace must be a finite time >= 0 s, got {grace_s!r}")
-        newest: dict[int, Intent] = {}
+        by_sender: dict[int, list[Intent]] = {}
         for intent in intents:
-            if own_id is not None and intent.sender == own_id:
-                continue
-            held = newest.get(intent.sender)
-            if held is None or intent.sent_time_s >= held.sent_time_s:
-                newest[intent.sender] = intent
-        rows = sorted(newest.values(), key=lambda i: i.sender)
+            if own_id is None or intent.sender != own_id:
+                by_sender.setdefault(intent.sender, []).append(intent)
+        rows = [i for sender in sorted(by_sender) for i in standing_claims(by_sender[sender])]
         if own_intent is not None and rows:
             keep = claim_beats(
                 np.array([i.target_id for i in rows]),
@@ -150,6 +171,7 @@ class NeighbourClaims:
             np.array([i.target_id for i in rows], dtype=np.int64),
             np.array([i.capture_time_s for i in rows], dtype=np.float64),
             np.array([i.expires_s(grace_s) for i in rows], dtype=np.float64),
+            np.array([i.sender for i in rows], dtype=np.int64),
         )
 
     def active(self, now_s: np.ndarray) -> np.ndarray:

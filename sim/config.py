@@ -192,14 +192,20 @@ class IslConfig(_Strict):
 
     A message reaches a neighbour in line of sight (the straight path stays above
     ``min_grazing_altitude_m``) within ``range_m``, ``latency_s`` after it was sent, unless it is
-    lost (independently per receiver, ``loss_probability``). Defaults: docs/intent.md.
+    lost (independently per receiver, ``loss_probability``). With ``yield_on_conflict`` a claim
+    that beats the receiver's own capture of the same target is a decision event: the receiver
+    decides again on the event tick after it arrives. Defaults: docs/intent.md.
     """
 
     range_m: float = Field(5000e3, gt=0, description="longest link [m] (optical/RF crosslinks: 1000s of km)")
     latency_s: float = Field(0.1, ge=0, le=60, description="send to delivery: light time + processing [s]")
     loss_probability: float = Field(0.0, ge=0, le=1, description="each message to each receiver lost with this")
     min_grazing_altitude_m: float = Field(100e3, ge=0, description="the path stays this far above the surface [m]")
-    claim_grace_s: float = Field(60.0, ge=0, description="a claim expires this long after its expected capture [s]")
+    claim_grace_s: float = Field(150.0, ge=0, description="a claim expires this long after its expected capture [s]")
+    yield_on_conflict: bool = Field(
+        True,
+        description="a satellite whose capture target a winning neighbour claims decides again when the claim arrives",
+    )
 
 
 class RewardConfig(_Strict):

@@ -292,10 +292,15 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         started = start_tasks(self, act)
         self.isl.broadcast(self, t0)
 
-        # the step ends at the first event of any live satellite
-        horizon = row_min(np.where(alive, self.task_done_t, np.inf))
+        # the step ends at the first event of any live satellite (with intent sharing: also a winning claim's arrival)
+        events = self.task_done_t
+        yield_t = self.isl.yield_times()
+        if yield_t is not None:
+            events = np.minimum(events, self._on_tick(yield_t))
+        horizon = row_min(np.where(alive, events, np.inf))
         t1 = np.maximum(np.minimum(np.minimum(horizon, t0 + cfg.max_step_duration_s), self._duration), t0)
         dt = (t1 - t0)[:, None]
+        self.isl.end_step(t1)
 
         energy_in = solar_energy_j(self, t0, t1)  # the pointing of this step's tasks
         load = load_power_w(self)

@@ -6,11 +6,18 @@ env receives it ``latency_s`` later if the link exists when it is sent: the stra
 between the two stays above ``min_grazing_altitude_m`` (not through the Earth or the lower
 atmosphere) and is at most ``range_m`` long; and each message to each receiver is lost with
 ``loss_probability``. A receiver holds the newest delivered intent of each sender as a claim
-(:class:`interfaces.intent.NeighbourClaims`, shape (B, N receivers, N senders)); it expires
-``claim_grace_s`` after its expected capture; a claim on the receiver's own current capture
-target counts only where its sender wins the conflict (:func:`interfaces.intent.claim_beats`).
+(:class:`interfaces.intent.NeighbourClaims`: (B, N receivers, N senders x CLAIMS_PER_SENDER) rows;
+a newer intent supersedes its sender's claims whose capture was still ahead when it was sent);
+a claim expires ``claim_grace_s`` after its expected capture; a claim on the receiver's own current
+capture target counts only where its sender wins the conflict (:func:`interfaces.intent.claim_beats`).
 A message still in flight when its sender's next one goes out is replaced by it (latency is far
 below a decision step).
+
+With ``yield_on_conflict`` (the default) a delivered claim that beats the receiver's own capture
+of the same target is a decision event: the step ends on the event tick after its arrival
+(:meth:`IntentLink.yield_times`), so the loser decides again seeing the claim, while the winner,
+re-selecting its target, carries on. Satellites that chose one target at one decision settle it in
+rounds of one tick, one winner per round, as the rounds of a consensus-based auction do.
 
 Losses are seeded and counter-based (a SplitMix64 hash of a per-episode key, a per-env message
 counter and the (receiver, sender) pair), so env i's link draws do not depend on the batch size
@@ -24,7 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from interfaces.intent import NeighbourClaims, claim_beats
+from interfaces.intent import CLAIMS_PER_SENDER, NeighbourClaims, claim_beats
 from interfaces.observation import get_spec, uses_claims
 from sim.config import ScenarioConfig
 from sim.constants import R_EARTH_M
@@ -81,16 +88,20 @@ class IntentLink:
         b, n = num_envs, config.num_satellites
         self.n = n
         shape = (b, n, n) if self.enabled else (0, n, n)
-        self.claim_tgt = np.full(shape, -1, dtype=np.int64)
-        self.claim_capture = np.full(shape, np.inf)
+        held = (*shape, CLAIMS_PER_SENDER)  # (B, receiver, sender, newest first)
+        self.claim_tgt = np.full(held, -1, dtype=np.int64)
+        self.claim_capture = np.full(held, np.inf)
         self.pend_tgt = np.full(shape, -1, dtype=np.int64)
         self.pend_capture = np.full(shape, np.inf)
         self.pend_arrive = np.full(shape, np.inf)
+        self.pend_sent = np.full(shape, np.inf)
         self.sent_tgt = np.full(shape[:2], -1, dtype=np.int64)  # what each sender last announced
         self.sent_capture = np.full(shape[:2], np.nan)
+        self.yield_t = np.full(shape[:2], np.inf)  # when a winning conflicting claim reaches each receiver [s]
         self.key = np.zeros(shape[0], dtype=np.uint64)
         self.counter = np.zeros(shape[0], dtype=np.uint64)
-        self._ids = np.arange(n)  # sender ids along the last axis, receiver ids along (B, N)'s last
+        self._ids = np.arange(n)  # receiver ids along (B, N)'s last axis
+        self._row_sender = np.repeat(np.arange(n), CLAIMS_PER_SENDER)  # sender of each claim row
         self._pair = (np.arange(n)[:, None] * n + np.arange(n)[None, :]).astype(np.uint64)
         self.stats = {name: np.zeros(shape[0]) for name in ("sent", "delivered", "lost", "out_of_range")}
 
@@ -107,8 +118,10 @@ class IntentLink:
             (self.pend_tgt, -1),
             (self.pend_capture, np.inf),
             (self.pend_arrive, np.inf),
+            (self.pend_sent, np.inf),
             (self.sent_tgt, -1),
             (self.sent_capture, np.nan),
+            (self.yield_t, np.inf),
         ):
             arr[envs] = value
         for e in np.atleast_1d(envs):
@@ -141,10 +154,28 @@ class IntentLink:
         self.pend_tgt = np.where(delivered, env.task_tgt[:, None, :], self.pend_tgt)
         self.pend_capture = np.where(delivered, capture_t[:, None, :], self.pend_capture)
         self.pend_arrive = np.where(delivered, (t0 + cfg.latency_s)[:, None, None], self.pend_arrive)
+        self.pend_sent = np.where(delivered, t0[:, None, None], self.pend_sent)
+        if cfg.yield_on_conflict:
+            own_tgt, own_cap = self.current_intent(env, slice(None))
+            tgt, cap = env.task_tgt[:, None, :], capture_t[:, None, :]
+            beats = claim_beats(np.broadcast_to(tgt, delivered.shape), cap, self._ids, own_tgt, own_cap, self._ids)
+            lost_conflict = delivered & beats & (tgt == own_tgt[:, :, None]) & (own_tgt >= 0)[:, :, None]
+            arrive = np.where(lost_conflict.any(2), (t0 + cfg.latency_s)[:, None], np.inf)
+            self.yield_t = np.minimum(self.yield_t, arrive)
         self.stats["sent"] += announce.sum(1)
         self.stats["delivered"] += delivered.sum((1, 2))
         self.stats["lost"] += (reach & ~delivered).sum((1, 2))
         self.stats["out_of_range"] += (sent & ~link).sum((1, 2))
+
+    def yield_times(self) -> np.ndarray | None:
+        """(B, N) when a claim that beats each satellite's own capture of the same target arrives [s]
+        (inf: none pending); None when sharing or ``yield_on_conflict`` is off."""
+        return self.yield_t if self.enabled and self.isl.yield_on_conflict else None
+
+    def end_step(self, t1: np.ndarray) -> None:
+        """The step ended at env times ``t1`` (B,): the yield events up to them have happened."""
+        if self.enabled:
+            self.yield_t = np.where(self.yield_t <= t1[:, None], np.inf, self.yield_t)
 
     def claims(self, env: VectorConstellation, envs: np.ndarray | None = None) -> NeighbourClaims | None:
         """Deliver the messages due by the env times and return the claim tables (B, N, N) (or of ``envs``)."""
@@ -153,14 +184,25 @@ class IntentLink:
         sel = slice(None) if envs is None else envs
         due = self.pend_arrive[sel] <= env.t[sel][:, None, None]
         if due.any():
-            tgt, cap = self.claim_tgt[sel], self.claim_capture[sel]
-            self.claim_tgt[sel] = np.where(due, self.pend_tgt[sel], tgt)
-            self.claim_capture[sel] = np.where(due, self.pend_capture[sel], cap)
-            self.pend_arrive[sel] = np.where(due, np.inf, self.pend_arrive[sel])
-        tgt, cap = self.claim_tgt[sel], self.claim_capture[sel]
+            self._deliver(sel, due)
+        b, n = self.claim_tgt[sel].shape[:2]
+        tgt = self.claim_tgt[sel].reshape(b, n, -1)
+        cap = self.claim_capture[sel].reshape(b, n, -1)
         own_tgt, own_cap = self.current_intent(env, sel)
-        beats = claim_beats(tgt, cap, self._ids, own_tgt, own_cap, self._ids)
-        return NeighbourClaims(np.where(beats, tgt, -1), cap, cap + self.isl.claim_grace_s)
+        beats = claim_beats(tgt, cap, self._row_sender, own_tgt, own_cap, self._ids)
+        return NeighbourClaims(np.where(beats, tgt, -1), cap, cap + self.isl.claim_grace_s, self._row_sender)
+
+    def _deliver(self, sel: slice | np.ndarray, due: np.ndarray) -> None:
+        """Turn the messages ``due`` (B', N, N) into claims: each drops its sender's claims whose
+        capture was still ahead when it was sent and becomes the sender's newest claim."""
+        tgt, cap = self.claim_tgt[sel], self.claim_capture[sel]
+        abandoned = due[..., None] & (cap > self.pend_sent[sel][..., None])
+        tgt, cap = np.where(abandoned, -1, tgt), np.where(abandoned, np.inf, cap)
+        new_tgt = np.concatenate([self.pend_tgt[sel][..., None], tgt[..., :-1]], axis=-1)
+        new_cap = np.concatenate([self.pend_capture[sel][..., None], cap[..., :-1]], axis=-1)
+        self.claim_tgt[sel] = np.where(due[..., None], new_tgt, tgt)
+        self.claim_capture[sel] = np.where(due[..., None], new_cap, cap)
+        self.pend_arrive[sel] = np.where(due, np.inf, self.pend_arrive[sel])
 
     @staticmethod
     def current_intent(env: VectorConstellation, sel: slice | np.ndarray) -> tuple[np.ndarray, np.ndarray]:

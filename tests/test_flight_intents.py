@@ -71,7 +71,9 @@ def test_claim_table_accepts_supersedes_and_refuses_replays_and_stale():
     assert table.offer(_frame(seq=5, target=8)) is Offer.REPLAYED  # same seq again
     assert table.offer(_frame(seq=4, target=9)) is Offer.REPLAYED  # older
     assert table.offer(_frame(seq=6, target=10, capture=130.0, sent=101.0)) is Offer.ACCEPTED  # supersedes
-    assert table.held[1].intent.target_id == 10
+    assert [f.intent.target_id for f in table.held[1]] == [7, 10]  # 10 sent at 101 < 120: 7 was still ahead
+    table.observe_time(102.0)  # 10 is seen by every decision from now: 7 is superseded, not expired
+    assert [f.intent.target_id for f in table.held[1]] == [10]
     assert table.offer(_frame(sender=2, capture=30.0, sent=20.0, seq=1)) is Offer.STALE  # expired at 90 < 100
     assert table.offer(_frame(sender=0, seq=99)) is Offer.OWN
     c = table.counters
@@ -134,8 +136,8 @@ def test_link_delivers_intents_and_rejects_forged_replayed_and_stale():
         tel = example_telemetry(1000.0)
         tx.announce(5, 0, tel)  # capture slot 0: target 100, window opened 10 s ago
         (datagram,) = _pump(rx)
-        assert rx.table.held[0] == IntentFrame(capture_intent(tel, 0, 0), 5)
-        assert rx.table.held[0].intent.capture_time_s == 1000.0
+        assert rx.table.held[0] == [IntentFrame(capture_intent(tel, 0, 0), 5)]
+        assert rx.table.held[0][-1].intent.capture_time_s == 1000.0
         forger.announce(6, 1, tel)
         _pump(rx)
         rx.handle_datagram(datagram, tx.address)  # the very frame again: the signing layer refuses it

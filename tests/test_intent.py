@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from interfaces.errors import SpecError
-from interfaces.intent import DEFAULT_CLAIM_GRACE_S, Intent, NeighbourClaims, claim_features
+from interfaces.intent import (
+    CLAIMS_PER_SENDER,
+    DEFAULT_CLAIM_GRACE_S,
+    Intent,
+    NeighbourClaims,
+    claim_features,
+    standing_claims,
+)
 from interfaces.observation import (
     DEFAULT_SPEC,
     PAPER18_SPEC,
@@ -91,6 +98,17 @@ def test_from_intents_newest_per_sender_wins_and_own_ignored():
     assert claimed.tolist() == [0.0, 0.0, 1.0, 1.0]
     assert when[0] == when[1] == TIME_HIGH
     assert when[2] == pytest.approx(70.0 / 5700.0) and when[3] == pytest.approx(200.0 / 5700.0)
+
+
+def test_a_newer_intent_supersedes_only_claims_still_ahead():
+    done = Intent(1, 4, 100.0, 90.0)  # imaged at 100 s
+    ahead = Intent(1, 5, 200.0, 110.0)  # announced at 110 s for 200 s ...
+    changed = Intent(1, 6, 180.0, 120.0)  # ... abandoned at 120 s for target 6
+    assert standing_claims([changed, done, ahead]) == [done, changed]  # any order in
+    table = NeighbourClaims.from_intents([ahead, changed, done, Intent(2, 9, 300.0, 100.0)])
+    assert table.target_id.tolist() == [4, 6, 9] and table.sender.tolist() == [1, 1, 2]
+    many = [Intent(3, t, 10.0 * t, 10.0 * t) for t in range(CLAIMS_PER_SENDER + 3)]
+    assert standing_claims(many) == many[-CLAIMS_PER_SENDER:]
 
 
 def test_claims_expire_after_grace_and_empty_slots_never_match():

@@ -44,9 +44,9 @@ def test_neighbours_see_the_leaders_claim():
 
 @pytest.mark.slow
 def test_v2_with_a_perfect_link_runs_the_v1_episodes():
-    """Greedy ignores claims: with sharing on, the same seeded episodes and rewards as eomarl-v1."""
+    """Greedy ignores claims: with sharing on (no yield events), the same seeded episodes and rewards as eomarl-v1."""
     v1 = VectorConstellation("cluster", num_envs=3, seed=5)
-    v2 = VectorConstellation(_cluster(loss_probability=0.3), num_envs=3, seed=5)
+    v2 = VectorConstellation(_cluster(loss_probability=0.3, yield_on_conflict=False), num_envs=3, seed=5)
     p1, p2 = rule_policy("greedy", v1.spec), rule_policy("greedy", v2.spec)
     o1, i1 = v1.reset(seed=5)
     o2, i2 = v2.reset(seed=5)
@@ -128,10 +128,61 @@ def test_bad_isl_fields_name_the_field(field, value):
 
 
 def test_two_satellites_on_one_target_only_the_loser_yields():
-    """Satellites 0 and 1 pick the same target at the same decision: 1 sees 0's claim, 0 does not."""
+    """Satellites 0 and 1 pick the same target at the same decision: 1 sees 0's claim, 0 does not.
+
+    Without yield events the step runs to the first task end (the charges, 20 s); with them (the
+    default) the winning claim's arrival (0.1 s) ends the step on the next 1 s tick, and only the
+    loser's task is contested."""
+    charge = Action.CHARGE.index(4)
+    act = np.array([[3, 3, charge, charge]])  # slot 3 images at 76 s, the charges end at 20 s
+    quiet = VectorConstellation(_cluster(yield_on_conflict=False), num_envs=1, seed=3)
+    obs, *_ = quiet.step(act)
+    assert quiet.t[0] == 20.0 and (quiet.task_tgt[0, :2] >= 0).all()
+    assert _claimed(quiet, obs)[0, :, 3].tolist() == [0.0, 1.0, 1.0, 1.0]
+    env = VectorConstellation(_cluster(), num_envs=1, seed=3)
+    obs, reward, *_ = env.step(act)
+    assert env.t[0] == 1.0 and reward[0] == 0.0
+    assert _claimed(env, obs)[0, :, 3].tolist() == [0.0, 1.0, 1.0, 1.0]
+    assert np.isinf(env.isl.yield_t).all()  # the event happened
+    obs, *_ = env.step(act)  # both re-select: nobody is told again, the step runs to the charges' end
+    assert env.t[0] == 21.0
+
+
+def test_claim_greedy_settles_a_shared_target_in_one_round_per_satellite():
+    """All four pick one target; claim-greedy then moves the losers, one winner per 1 s round."""
+    env = VectorConstellation(_cluster(), num_envs=1, seed=3)
+    policy = rule_policy("claim-greedy", env.spec)
+    obs, info = env.reset(seed=3)
+    targets, times = [], []
+    for _ in range(4):  # the first decision: all four on the best target (nothing claimed yet)
+        obs, *_, info = env.step(policy(obs, info["action_mask"]))
+        targets.append(env.task_tgt[0].tolist())
+        times.append(float(env.t[0]))
+    assert [len(set(t)) for t in targets] == [1, 2, 3, 4]  # one winner per 1 s round
+    assert times[:3] == [1.0, 2.0, 3.0] and times[3] > 4.0  # settled: the step runs to a task's end
+
+
+def test_an_imaged_target_stays_claimed_after_its_sender_moves_on():
+    """A sender's next intent supersedes only its claims still ahead: a capture made stays claimed."""
     env = VectorConstellation(_cluster(), num_envs=1, seed=3)
     charge = Action.CHARGE.index(4)
-    obs, *_ = env.step(np.array([[3, 3, charge, charge]]))  # slot 3 images at 76 s, the charges end at 20 s
-    assert env.t[0] == 20.0 and (env.task_tgt[0, :2] >= 0).all()
-    flags = _claimed(env, obs)[0, :, 3]
-    assert flags.tolist() == [0.0, 1.0, 1.0, 1.0]
+    first = env.telemetry().target_id[0, 0, 0]
+    captured = -1
+    while captured < 0:  # satellite 0 images its first target, the others charge
+        act = np.full((1, 4), charge)
+        act[0, 0] = 0 if captured < 0 and env.task_tgt[0, 0] in (-1, first) else charge
+        *_, info = env.step(act)
+        captured = info["captured_target"][0, 0]
+    act = np.full((1, 4), charge)
+    act[0, 0] = 1  # its next intent: another target, still ahead
+    *_, info = env.step(act)
+    env.step(np.full((1, 4), charge))
+    claims = env.isl.claims(env)
+    held = set(claims.target_id[0, 1].tolist())
+    assert captured in held and env.task_tgt[0, 0] in held
+    # a change of mind before the image drops the abandoned claim
+    act[0, 0] = 2
+    env.step(act)
+    env.step(np.full((1, 4), charge))
+    held = set(env.isl.claims(env).target_id[0, 2].tolist()) - {-1}
+    assert captured in held and len(held) == 2
