@@ -24,7 +24,14 @@ import enum
 
 import numpy as np
 
-from interfaces.intent import CLAIMS_PER_SENDER, DEFAULT_CLAIM_GRACE_S, Intent, NeighbourClaims, standing_claims
+from interfaces.intent import (
+    CLAIMS_PER_SENDER,
+    DEFAULT_CLAIM_GRACE_S,
+    Intent,
+    NeighbourClaims,
+    claim_beats,
+    standing_claims,
+)
 from interfaces.mavlink.intents import IntentFrame
 from interfaces.mavlink.tasking import IntentCounters
 from interfaces.telemetry import SatelliteTelemetry
@@ -116,6 +123,24 @@ class ClaimTable:
         self.counters.accepted += 1
         return Offer.ACCEPTED
 
+    def yields_to(self, intent: Intent) -> bool:
+        """Whether ``intent`` wins over this satellite's own capture still ahead of the same target
+        (:func:`interfaces.intent.claim_beats`): its next decision should be taken now."""
+        own = self.own
+        if own is None or intent.target_id != own.target_id or intent.sender == self.own_id:
+            return False
+        if self.now_s is not None and own.capture_time_s < self.now_s:
+            return False  # our capture is due or done: nothing to give up
+        beats = claim_beats(
+            np.asarray(intent.target_id),
+            np.asarray(intent.capture_time_s),
+            np.asarray(intent.sender),
+            np.asarray(own.target_id),
+            np.asarray(own.capture_time_s),
+            np.asarray(self.own_id),
+        )
+        return bool(beats)
+
     def claims(self, now_s: float, own_intent: Intent | None = None) -> NeighbourClaims:
         """The claim table a decision at mission time ``now_s`` sees (intents sent before ``now_s``).
 
@@ -136,6 +161,7 @@ class ClaimTable:
         """After a decision on ``tel``: the intent to announce (a capture of a listed target), or None."""
         self.observe_time(float(tel.mission_time_s))
         if not 0 <= action < tel.k or int(np.asarray(tel.target_id)[action]) < 0:
+            self.own = None  # no capture in progress any more
             return None
         self.own = capture_intent(tel, action, self.own_id)
         return self.own

@@ -109,6 +109,10 @@ class EventId(enum.IntEnum):
     INTENT_REJECTED = 66
     """A neighbour's intent refused: forged or replayed frame, old sequence number, expired claim;
     arg = its sender (-1: unknown)."""
+    INTENT_YIELD = 67
+    """A neighbour's accepted intent wins the conflict over this satellite's own capture in
+    progress (the same target; :func:`interfaces.intent.claim_beats`): the vehicle should ask for a
+    new decision, which will see the target claimed; arg = the neighbour's id."""
     STATE_FROM_BACKUP = 7
     """The state file was unusable; resumed from its backup generation (sequence floor kept)."""
     STATE_LOST = 8
@@ -149,6 +153,7 @@ SEVERITY: dict[EventId, Severity] = {
     EventId.CLOCK_AHEAD: Severity.WARNING,
     EventId.RATE_LIMITED: Severity.WARNING,
     EventId.INTENT_REJECTED: Severity.WARNING,
+    EventId.INTENT_YIELD: Severity.INFO,
     EventId.STATE_FROM_BACKUP: Severity.WARNING,
     EventId.STATE_LOST: Severity.CRITICAL,
 }

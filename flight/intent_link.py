@@ -210,6 +210,14 @@ class IntentLink:
                 self.events.emit(EventId.INTENT_REJECTED, f"intent unusable: {exc}"[:200], arg=-1)
                 continue
             verdict = self.table.offer(frame)
+            if verdict is Offer.ACCEPTED and self.table.yields_to(frame.intent):
+                self.events.emit(
+                    EventId.INTENT_YIELD,
+                    f"sat {frame.intent.sender} claims target {frame.intent.target_id} first: decide again",
+                    arg=frame.intent.sender,
+                    target_id=frame.intent.target_id,
+                    capture_time_s=frame.intent.capture_time_s,
+                )
             if verdict in (Offer.REPLAYED, Offer.STALE):
                 self.events.emit(
                     EventId.INTENT_REJECTED,

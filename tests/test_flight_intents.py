@@ -11,7 +11,7 @@ import pytest
 from flight.claims import ClaimTable, Offer, capture_intent
 from flight.config import FlightConfig, replace
 from flight.errors import ConfigError
-from flight.events import EventLog
+from flight.events import EventId, EventLog
 from flight.intent_link import IntentLink
 from flight.peer import SimPeer, example_telemetry
 from flight.rules import ClaimGreedyPolicy, GreedyPolicy
@@ -157,6 +157,30 @@ def test_link_delivers_intents_and_rejects_forged_replayed_and_stale():
     finally:
         for link in (rx, tx, forger):
             link.close()
+
+
+def test_a_winning_claim_on_our_own_target_asks_for_a_new_decision():
+    rx = _link(1)
+    tx = _link(0, [rx.address])
+    try:
+        tel = example_telemetry(1000.0)
+        assert rx.table.record_decision(tel, 0) is not None  # sat 1 is going to image slot 0's target
+        tx.announce(5, 1, tel)  # sat 0 claims another target: nothing to give up
+        _pump(rx)
+        assert not [e for e in rx.events.recent if e.event_id is EventId.INTENT_YIELD]
+        tx.announce(6, 0, tel)  # sat 0 claims ours at the same time: the lower id wins the tie
+        _pump(rx)
+        (event,) = [e for e in rx.events.recent if e.event_id is EventId.INTENT_YIELD]
+        assert event.arg == 0 and event.fields["target_id"] == int(tel.target_id[0])
+        rx.table.record_decision(tel, tel.k)  # we downlink now: no capture in progress to yield
+        assert not rx.table.yields_to(Intent(0, int(tel.target_id[0]), 1000.0, 1000.0))
+        # a higher id never makes us yield a tie
+        tables = ClaimTable(0)
+        tables.record_decision(tel, 0)
+        assert not tables.yields_to(Intent(1, int(tel.target_id[0]), 1000.0, 1000.0))
+    finally:
+        rx.close()
+        tx.close()
 
 
 def test_intent_config_is_checked(tmp_path):
