@@ -10,7 +10,7 @@ BSK_CACHE := .bsk-cache
 # project runtime deps minus torch/tensorboard/onnx export tooling (crosscheck never trains);
 # pytest itself comes pinned by bsk-rl (7.3.1), which our tests support
 BSK_PROJECT_DEPS := "numpy>=1.26" "gymnasium>=1.0" "pettingzoo>=1.24" "pydantic>=2.6" "rich>=13" \
-	"typer>=0.12" "onnxruntime>=1.18" "pymavlink>=2.4.40" "matplotlib>=3.8" "cryptography>=42" pytest-timeout "hypothesis>=6"
+	"typer>=0.12" "onnxruntime>=1.18" "pymavlink>=2.4.40" "matplotlib>=3.8" "cryptography>=42" "numba>=0.60" pytest-timeout "hypothesis>=6"
 CROSSCHECK_EPISODES ?= 3
 CROSSCHECK_BUNDLE ?=
 
