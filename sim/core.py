@@ -36,7 +36,7 @@ import numpy as np
 
 from interfaces.observation import get_spec
 from sim.access import eclipse_windows, pack_windows, point_windows
-from sim.attitude import NADIR, wheel_speeds
+from sim.attitude import NADIR
 from sim.config import ScenarioConfig
 from sim.ephemeris import gmst_rad, iau_pole_frame, iau_prime_meridian_rad, julian_date
 from sim.episode_draw import draw_episode, episode_targets, target_windows
@@ -89,6 +89,7 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         self.n_actions = self.spec.n_actions
         self.isl = IntentLink(cfg, self.num_envs)  # intent broadcasts (eomarl-v2 scenarios)
         self.sat = SatelliteArrays.from_config(cfg)
+        self._sat_f = self.sat.step_constants()  # what the task-start kernel reads (sim.kernels.tasking)
         self._inertia = np.ascontiguousarray(self.sat.inertia.T)[:, None, :]  # (3, 1, N) component-first
         self.jd0 = julian_date(cfg.epoch_utc)
         # inertial axes: the IAU Earth pole frame (sim.ephemeris), in which Earth-fixed = Rz(W) inertial
@@ -367,10 +368,7 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
     def _refresh(self) -> None:
         """Recompute geometry, attitude, wheel speeds and the opportunity lists after time moved."""
         self._geometry()
-        c, frac, settled = self._attitude()
-        self._att, self._att_settled = c, settled
-        rate = np.where(frac < 1.0, self.slew_rate_peak * self._axis, 0.0)
-        self._wheel = wheel_speeds(c, self._h, rate, self._inertia, self.sat.wheel_inertia)
+        self._attitude()
         self._update_lists()
 
     def _update_lists(self) -> None:

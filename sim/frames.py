@@ -8,12 +8,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from sim.attitude import HILL, NADIR, SUN, interpolate_attitude, pointing_frame
-from sim.constants import R_EARTH_M
 from sim.ephemeris import earth_rotation_angle, sun_direction_eci
 from sim.geometry import Geometry
-from sim.orbit import rotate_z_components
-from sim.vec3 import cross, select, to_first
+from sim.kernels import pointing as kp
+from sim.satellites import SatelliteArrays
+from sim.vec3 import to_first
 
 
 class FramesMixin:
@@ -33,6 +32,13 @@ class FramesMixin:
     _env_t_base: np.ndarray
     _mode_ecef: np.ndarray
     _c0: np.ndarray
+    _att: np.ndarray
+    _att_settled: np.ndarray
+    _h: np.ndarray
+    _axis: np.ndarray
+    _wheel: np.ndarray
+    slew_rate_peak: np.ndarray
+    sat: SatelliteArrays
     _geo: Geometry
 
     def _geometry_at(self, t: np.ndarray) -> Geometry:
@@ -54,43 +60,52 @@ class FramesMixin:
     def _boresight(self, geo: Geometry, mode: np.ndarray, tgt_ecef: np.ndarray) -> np.ndarray:
         """Imager boresight direction (not normalised), (3, B, N), for the given modes and targets.
 
-        HILL (downlink): the orbit normal r x v, the z axis of Basilisk's ``hillPoint`` reference
-        [i_r, i_theta, i_h] (Schaub & Junkins, Sec. 14.2), which BSK-RL's body frame follows.
+        TARGET: toward the target (its ECEF unit vector rotated by the Earth angle, on the Earth's
+        radius); NADIR: -r; SUN: away from the Sun (panel on Sun); HILL (downlink): the orbit normal
+        r x v, the z axis of Basilisk's ``hillPoint`` reference [i_r, i_theta, i_h] (Schaub & Junkins,
+        Sec. 14.2), which BSK-RL's body frame follows (:func:`sim.kernels.pointing.boresight`).
         """
-        r = geo.r_hat * self._radius
-        bore = rotate_z_components(tgt_ecef, geo.cos_theta, geo.sin_theta) * R_EARTH_M - r  # TARGET: to the target
-        # the other modes overwrite their columns (the select np.where(mode == NADIR, -r, np.where(mode ==
-        # TARGET, bore, -sun)) makes, without its two passes over every (3, B, N) element)
-        flat = bore.reshape(3, -1)
-        nadir = np.flatnonzero(mode == NADIR)
-        if nadir.size:
-            flat[:, nadir] = -r.reshape(3, -1)[:, nadir]
-        sun = np.flatnonzero(mode == SUN)
-        if sun.size:
-            flat[:, sun] = -geo.sun[:, sun // mode.shape[-1], 0]
-        hill = np.flatnonzero(mode == HILL)
-        if hill.size:  # only downlinking satellites need the orbit normal
-            flat[:, hill] = cross(geo.r_hat.reshape(3, -1)[:, hill], geo.v_hat.reshape(3, -1)[:, hill])
-        return bore
+        out = np.empty((3,) + mode.shape)
+        kp.boresights(mode, tgt_ecef, *self._geo_args(geo), out)
+        return out
+
+    def _geo_args(self, geo: Geometry) -> tuple[np.ndarray, ...]:
+        """The geometry as the pointing kernels take it: r_hat, v_hat (3, B, N), sun (3, B), cos and sin
+        of the Earth rotation angle (B,), orbit radius (N,) [m]."""
+        sun = np.ascontiguousarray(geo.sun[:, :, 0])
+        return geo.r_hat, geo.v_hat, sun, geo.cos_theta.reshape(-1), geo.sin_theta.reshape(-1), self._radius
 
     def _frames(self, mode: np.ndarray, tgt_ecef: np.ndarray, geo: Geometry | None = None) -> np.ndarray:
         """Pointing DCMs (3, 3, B, N) for the given modes (default: at the cached current geometry).
 
-        Body x goes toward the velocity, except in HILL mode, where it is radial (so y is along-track).
+        Body x goes toward the velocity, except in HILL mode, where it is radial (so y is along-track)
+        (:func:`sim.attitude.pointing_frame` of each mode's boresight, one compiled pass).
         """
         geo = self._geo if geo is None else geo
-        hill = mode == HILL
-        reference = np.where(hill, geo.r_hat, geo.v_hat) if hill.any() else geo.v_hat
-        return pointing_frame(self._boresight(geo, mode, tgt_ecef), reference)
+        out = np.empty((3, 3) + mode.shape)
+        kp.frames(mode, tgt_ecef, *self._geo_args(geo), out)
+        return out
 
-    def _attitude(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Current DCM of every satellite (following any slew in progress), its slew fraction, and the
-        DCM of its pointing mode now (where it is, or will be once the slew ends)."""
-        target = self._frames(self.mode, self._mode_ecef)
-        settled = target
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(self.slew_dur > 0, (self.t[:, None] - self.slew_start) / self.slew_dur, 1.0)
-        moving = frac < 1.0
-        if moving.any():  # only satellites still slewing need the eigen-axis interpolation
-            target = select(moving, interpolate_attitude(self._c0, target, frac), target)
-        return target, frac, settled
+    def _attitude(self) -> None:
+        """Update every satellite's pointing DCM now (where it is, or will be once its slew ends), its
+        current DCM (following any slew in progress, :func:`sim.attitude.interpolate_attitude`) and its
+        wheel speeds (:func:`sim.attitude.wheel_speeds`, with the slew's body rate while it turns)."""
+        settled = self._att_settled
+        kp.frames(self.mode, self._mode_ecef, *self._geo_args(self._geo), settled)
+        frac, trace_m1, length = (np.empty_like(self.slew_dur) for _ in range(3))
+        kp.slew_progress(settled, self._c0, self.t, self.slew_start, self.slew_dur, frac, trace_m1, length)
+        theta = np.arctan2(length, trace_m1)  # numpy's vector loop (sim.kernels)
+        kp.attitude_and_wheels(
+            settled,
+            self._c0,
+            frac,
+            theta,
+            length,
+            self._h,
+            self.slew_rate_peak,
+            self._axis,
+            self.sat.inertia,
+            self.sat.wheel_inertia,
+            self._att,
+            self._wheel,
+        )

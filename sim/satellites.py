@@ -16,6 +16,21 @@ from sim.config import ScenarioConfig
 from sim.constants import R_EARTH_M
 from sim.orbit import CircularOrbits
 
+SAT_FIELDS = (
+    "slew_rate",
+    "slew_accel",
+    "wheel_torque_limit",
+    "settle_s",
+    "tolerance_rad",
+    "wheel_inertia",
+    "wheel_limit_rad_s",
+    "wheel_e2m",
+    "wheel_m2e",
+    "image_bits",
+    "storage_capacity_bits",
+)
+"""Per-satellite constants of :meth:`SatelliteArrays.step_constants`, in its row order."""
+
 
 @dataclass(frozen=True)
 class SatelliteArrays:
@@ -41,6 +56,10 @@ class SatelliteArrays:
     wheel_torque_limit: np.ndarray  # slew acceleration x largest inertia [N m] (BSK-RL u_max as we map it)
     hold_torque: np.ndarray  # (N, 3): mean |wheel torque| of the holding limit cycle [N m]
     hold_amplitude: np.ndarray  # (N, 3): the cycle's wheel-speed swing [rad/s]
+
+    def step_constants(self) -> np.ndarray:
+        """The constants the task-start kernel reads, (len(SAT_FIELDS), N) float64 (:mod:`sim.kernels.tasking`)."""
+        return np.stack([np.asarray(getattr(self, f), dtype=np.float64) for f in SAT_FIELDS])
 
     def hold_cycle(self) -> tuple[np.ndarray, np.ndarray]:
         """The holding limit cycle's torque [N m] and swing [rad/s] per axis, component-first (3, 1, N)."""

@@ -1,0 +1,12 @@
+"""Compiled loops of the simulator's step (numba ``@njit(cache=True)``).
+
+The batched state is component-first (:mod:`sim.vec3`); a kernel walks it once per (env, satellite)
+instead of the dozens of numpy calls, each with its own (B, N) temporary, that the same physics takes
+as array expressions. Each kernel evaluates the expressions of the model it implements in the same
+order as their array form, with IEEE arithmetic (no ``fastmath``) and one core (no ``parallel``), so
+the trajectories are those of the array code bit for bit. The one exception to "everything inside":
+``arctan2`` comes from numpy's vector loop between two kernels (numba's libm ``atan2`` differs from
+numpy's SIMD one in the last bit for a few per cent of arguments; ``sin``, ``cos`` and ``sqrt`` agree).
+The compiled code is cached next to each module (``__pycache__``): the first import in a fresh checkout
+compiles it once.
+"""

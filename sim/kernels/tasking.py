@@ -1,0 +1,156 @@
+"""Task-start kernels: the loops behind :func:`sim.tasking.start_tasks` (see there for the model).
+
+Two passes with numpy's ``arctan2`` between them (:mod:`sim.kernels`): :func:`new_pointing` forms each
+new task's pointing frame, the rotation to it and the stored momentum in both frames;
+:func:`start` times the slew (bang-coast-bang or momentum-limited), prices its wheel energy, sets the
+completion times and writes the task, mode and slew state of the satellites that start a task.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from sim.kernels.pointing import HILL, SUN, TARGET, dcm_at, mode_frame, put_dcm, relative_rotation, vec_at
+from sim.kernels.slew import (
+    duty_shift,
+    excursion,
+    image_ready,
+    kinetic,
+    peak_rate,
+    slew_time,
+    stretch_energy,
+)
+
+CAPTURE, DOWNLINK = 0, 1  # sim.tasking's task kinds (that module imports this one)
+IMAGE_STORE_TICKS = 1  # sim.tasking.IMAGE_STORE_TICKS
+
+
+@njit(cache=True, error_model="numpy")
+def new_pointing(
+    kind, tgt, mode, mode_tgt, tgt_ecef, t_count, r_hat, v_hat, sun, cos_t, sin_t, radius, c_now, h, out_mode,
+    out_mode_tgt, out_ecef, c_new, trace_m1, length, axis, h_now, h_new, perp, side,
+):  # fmt: skip
+    """Per satellite: the pointing mode of its task ``kind`` (capture: the target, downlink: the Hill
+    frame, else the Sun), its target's ECEF vector (``tgt_ecef`` (3, B * T)), the DCM ``c_new``, and of the
+    rotation from ``c_now``: tr R - 1, |v| and the unit axis; the momentum ``h`` in both body frames and,
+    for the momentum-limited slew time, its parts perpendicular to (``perp``) and across (``side`` =
+    -axis x h) the axis."""
+    b, n = kind.shape
+    for e in range(b):
+        s_e = (sun[0, e], sun[1, e], sun[2, e])
+        for i in range(n):
+            k = kind[e, i]
+            m = TARGET if k == CAPTURE else (HILL if k == DOWNLINK else SUN)
+            mt = tgt[e, i] if k == CAPTURE else mode_tgt[e, i]
+            out_mode[e, i], out_mode_tgt[e, i] = m, mt
+            col = e * t_count + max(mt, 0)
+            ecef = (tgt_ecef[0, col], tgt_ecef[1, col], tgt_ecef[2, col])
+            out_ecef[0, e, i], out_ecef[1, e, i], out_ecef[2, e, i] = ecef
+            cn = mode_frame(m, vec_at(r_hat, e, i), vec_at(v_hat, e, i), s_e, ecef, cos_t[e], sin_t[e], radius[i])
+            put_dcm(c_new, e, i, cn)
+            cw = dcm_at(c_now, e, i)
+            tm, vx, vy, vz = relative_rotation(cw, cn)
+            ln = np.sqrt(vx * vx + vy * vy + vz * vz)
+            trace_m1[e, i], length[e, i] = tm, ln
+            s = np.maximum(ln, 1e-300)
+            a0, a1, a2 = vx / s, vy / s, vz / s
+            axis[0, e, i], axis[1, e, i], axis[2, e, i] = a0, a1, a2
+            g0, g1, g2 = h[0, e, i], h[1, e, i], h[2, e, i]
+            for r in range(3):
+                h_now[r, e, i] = cw[3 * r] * g0 + cw[3 * r + 1] * g1 + cw[3 * r + 2] * g2
+                h_new[r, e, i] = cn[3 * r] * g0 + cn[3 * r + 1] * g1 + cn[3 * r + 2] * g2
+            q0, q1, q2 = h_now[0, e, i], h_now[1, e, i], h_now[2, e, i]
+            d = a0 * q0 + a1 * q1 + a2 * q2
+            perp[0, e, i], perp[1, e, i], perp[2, e, i] = q0 - d * a0, q1 - d * a1, q2 - d * a2
+            side[0, e, i] = -(a1 * q2 - a2 * q1)
+            side[1, e, i] = -(a2 * q0 - a0 * q2)
+            side[2, e, i] = -(a0 * q1 - a1 * q0)
+
+
+@njit(cache=True, error_model="numpy")
+def on_tick(t, q):
+    """Event time rounded up to the simulator tick ``q`` [s] (0: continuous)
+    (:meth:`sim.core.VectorConstellation._on_tick`)."""
+    if q <= 0 or not np.isfinite(t):
+        return t
+    return np.ceil(t / q - 1e-9) * q
+
+
+@njit(cache=True, error_model="numpy")
+def start(
+    t0, alive, kind, tgt, cap_open, cap_close, new_mode, new_mode_tgt, new_ecef, c_now, c_new, theta_raw, turn,
+    axis, h_now, h_new, perp, side, sat_f, inertia, hold_torque, q, fixed_s, storage_bits,
+    task_active, task_kind, task_tgt, task_done_t, task_image_t, task_close_t, mode, mode_tgt, mode_ecef,
+    c0, slew_start, slew_dur, slew_rate_peak, slew_axis, wheel_ref, slew_energy, slew_wheel_fail,
+):  # fmt: skip
+    """Start the new tasks at the env times t0 (B,): slews, their wheel energy and limit check, completion
+    times, and the task, mode and slew state (written in place). ``theta_raw``: the rotation angle from
+    ``c_now`` to ``c_new``; ``turn``: atan2(side, perp) per wheel; ``sat_f`` (11, N): per-satellite
+    constants in the order of :data:`sim.satellites.SAT_FIELDS`; ``inertia``, ``hold_torque`` (N, 3)."""
+    b, n = kind.shape
+    for e in range(b):
+        for i in range(n):
+            rate, accel, torque_max, settle, tolerance = sat_f[0, i], sat_f[1, i], sat_f[2, i], sat_f[3, i], sat_f[4, i]
+            jw, w_limit, e2m, m2e = sat_f[5, i], sat_f[6, i], sat_f[7, i], sat_f[8, i]
+            image_bits, capacity = sat_f[9, i], sat_f[10, i]
+            k = kind[e, i]
+            is_capture = k == CAPTURE
+            same = task_active[e, i] and k == task_kind[e, i] and tgt[e, i] == task_tgt[e, i]
+            new = alive[e, i] and not same
+            repoint = new and (
+                new_mode[e, i] != mode[e, i] or new_mode_tgt[e, i] != mode_tgt[e, i] or theta_raw[e, i] > 1e-9
+            )
+            theta = theta_raw[e, i] if repoint else 0.0
+            variation = 0.0
+            for r in range(3):
+                variation = np.maximum(variation, excursion(perp[r, e, i], side[r, e, i], theta, turn[r, e, i]))
+            transfer = variation / torque_max
+            rest_s, rest_peak = slew_time(theta, rate, accel), peak_rate(theta, rate, accel)
+            slew_s = np.maximum(rest_s, transfer)
+            dur = slew_s + settle if theta > 1e-9 else 0.0
+            peak = np.minimum(rest_peak, 2.0 * theta / np.maximum(slew_s, 1e-300))
+            w_max = 0.0
+            energy = 0.0
+            for r in range(3):
+                h_rate = inertia[i, r] * (peak * axis[r, e, i])
+                k0, k3 = h_now[r, e, i] / jw, h_new[r, e, i] / jw
+                k1, k2 = (h_now[r, e, i] - h_rate) / jw, (h_new[r, e, i] - h_rate) / jw
+                w_max = np.maximum(w_max, np.maximum(np.abs(k1), np.abs(k2)))
+                ke0, ke3 = kinetic(k0, jw), kinetic(k3, jw)
+                if hold_torque[i, r] > 0.0:  # the wheel holds in the controller's limit cycle: the duty shift
+                    per_wheel = duty_shift(ke0, ke3, e2m, m2e)
+                else:
+                    ke1, ke2 = kinetic(k1, jw), kinetic(k2, jw)
+                    per_wheel = stretch_energy(ke0, ke1, e2m, m2e, 0.0) + stretch_energy(ke1, ke2, e2m, m2e, 0.0)
+                    per_wheel = per_wheel + stretch_energy(ke2, ke3, e2m, m2e, 0.0)
+                energy = per_wheel if r == 0 else energy + per_wheel
+                if repoint:
+                    wheel_ref[r, e, i] = k3
+            slew_energy[e, i] = energy if repoint else 0.0
+            slew_wheel_fail[e, i] = repoint and w_max >= w_limit
+            if repoint:
+                for r in range(3):
+                    slew_axis[r, e, i] = axis[r, e, i]
+                    for c in range(3):
+                        c0[r, c, e, i] = c_now[r, c, e, i]
+                slew_start[e, i], slew_dur[e, i], slew_rate_peak[e, i] = t0[e], dur, peak
+            fixed_done = t0[e] + fixed_s
+            if new:
+                mode[e, i], mode_tgt[e, i] = new_mode[e, i], new_mode_tgt[e, i]
+                for r in range(3):
+                    mode_ecef[r, e, i] = new_ecef[r, e, i]
+                if is_capture:
+                    ready = t0[e] + image_ready(theta, tolerance, rate, accel, transfer, rest_peak, rest_s)
+                    fire_t = on_tick(np.maximum(np.maximum(ready, t0[e] + q), cap_open[e, i]), q)
+                    no_room = storage_bits[e, i] + image_bits > capacity
+                    fires = fire_t <= cap_close[e, i] and not no_room
+                    image_t = fire_t + IMAGE_STORE_TICKS * q if fires else np.inf
+                    task_done_t[e, i] = image_t if fires else on_tick(cap_close[e, i], q)
+                    task_image_t[e, i], task_close_t[e, i] = image_t, cap_close[e, i]
+                else:
+                    task_done_t[e, i], task_image_t[e, i], task_close_t[e, i] = fixed_done, np.inf, np.inf
+                task_kind[e, i], task_tgt[e, i] = k, tgt[e, i]
+                task_active[e, i] = True
+            elif alive[e, i] and not is_capture:  # re-selected fixed-duration action: restarts (BSK-RL)
+                task_done_t[e, i] = fixed_done
