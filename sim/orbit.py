@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.constants import J2_EARTH, MU_EARTH_M3_S2, OMEGA_EARTH_RAD_S, R_EARTH_M
+from sim.kernels.orbit import common_rate_states
 from sim.vec3 import stack3
 
 
@@ -163,6 +164,9 @@ class CommonRateStates:
         self.ud, self.raan_d = float(p.ud[0]), float(p.raan_d[0])
         self.cu0, self.su0 = np.cos(p.u0), np.sin(p.u0)
         self.cn0, self.sn0 = np.cos(p.raan0), np.sin(p.raan0)
+        self.ci, self.si = (
+            np.ascontiguousarray(np.broadcast_to(v, self.cu0.shape), dtype=np.float64) for v in (p.ci, p.si)
+        )
 
     @staticmethod
     def applies(p: OrbitParams, duration_s: float = 0.0, tolerance_rad: float = 1e-6) -> bool:
@@ -175,12 +179,26 @@ class CommonRateStates:
         return bool(exact or spread <= tolerance_rad)
 
     def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States at times t (B, 1) for every satellite: (3, B, N) each."""
-        x, y = self.ud * t, self.raan_d * t
-        cx, sx, cy, sy = np.cos(x), np.sin(x), np.cos(y), np.sin(y)
-        cu, su = self.cu0 * cx - self.su0 * sx, self.su0 * cx + self.cu0 * sx
-        cn, sn = self.cn0 * cy - self.sn0 * sy, self.sn0 * cy + self.cn0 * sy
-        return state_from_angles(cu, su, cn, sn, self.p.ci, self.p.si)
+        """States at times t (B, 1) for every satellite: (3, B, N) each (the angle addition and
+        :func:`state_from_angles` in one compiled pass, :mod:`sim.kernels.orbit`)."""
+        x, y = (self.ud * t).reshape(-1), (self.raan_d * t).reshape(-1)
+        shape = (3, x.size, self.cu0.size)
+        r_hat, v_hat = np.empty(shape), np.empty(shape)
+        common_rate_states(
+            self.cu0,
+            self.su0,
+            self.cn0,
+            self.sn0,
+            self.ci,
+            self.si,
+            np.cos(x),
+            np.sin(x),
+            np.cos(y),
+            np.sin(y),
+            r_hat,
+            v_hat,
+        )
+        return r_hat, v_hat
 
 
 def ecef_unit_and_rate(p: OrbitParams, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -12,8 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.attitude import NADIR, SUN
-from sim.vec3 import dot, norm
+from sim.kernels import power as kpw
 
 if TYPE_CHECKING:
     from sim.core import VectorConstellation
@@ -28,14 +27,12 @@ def solar_energy_j(env: VectorConstellation, t0: np.ndarray, t1: np.ndarray) -> 
     windows (exact).
     """
     geo = env._geometry_at(0.5 * (t0 + t1))
-    sun_mode = env.mode == SUN
-    bore = env._boresight(geo, np.where(sun_mode, NADIR, env.mode), env._mode_ecef)
-    cos_panel = np.maximum(0.0, -dot(bore, geo.sun) / norm(bore))
-    slew_end = np.minimum(np.maximum(env.slew_start + env.slew_dur, t0[:, None]), t1[:, None])
-    t_a = np.where(sun_mode, slew_end, t1[:, None])
-    lit_before = sunlit_s(t0[:, None], t_a, env.ecl_start, env.ecl_end)
-    lit_after = sunlit_s(t_a, t1[:, None], env.ecl_start, env.ecl_end)
-    return env.sat.panel_peak_w * (lit_before * cos_panel + lit_after)
+    out = np.empty_like(env.slew_dur)
+    kpw.solar_energy(
+        env.mode, env._mode_ecef, *env._geo_args(geo), t0, t1, env.slew_start, env.slew_dur, env.ecl_start,
+        env.ecl_end, env.sat.panel_peak_w, out,
+    )  # fmt: skip
+    return out
 
 
 def load_power_w(env: VectorConstellation) -> np.ndarray:
@@ -55,8 +52,11 @@ def update_battery(
 
 
 def sunlit_s(t_a: np.ndarray, t_b: np.ndarray, ecl_start: np.ndarray, ecl_end: np.ndarray) -> np.ndarray:
-    """Seconds of [t_a, t_b] (B, N) outside every eclipse window (N, E)."""
-    lo = np.maximum(ecl_start.T[:, None, :], t_a)  # (E, B, N)
-    hi = np.minimum(ecl_end.T[:, None, :], t_b)
-    shadow = np.maximum(hi - lo, 0.0).sum(0)
-    return np.maximum(t_b - t_a, 0.0) - shadow
+    """Seconds of [t_a, t_b] (B, N) outside every eclipse window (N, E) (:func:`sim.kernels.power.sunlit`)."""
+    t_a, t_b = np.broadcast_arrays(np.asarray(t_a, dtype=np.float64), np.asarray(t_b, dtype=np.float64))
+    out = np.empty(t_a.shape)
+    kpw.sunlit_rows(
+        np.ascontiguousarray(t_a), np.ascontiguousarray(t_b), np.ascontiguousarray(ecl_start, dtype=np.float64),
+        np.ascontiguousarray(ecl_end, dtype=np.float64), out,
+    )  # fmt: skip
+    return out

@@ -24,7 +24,7 @@ from sim.kernels import tasking as kt
 if TYPE_CHECKING:
     from sim.core import VectorConstellation
 
-CAPTURE, DOWNLINK, DESATURATE, CHARGE = kt.CAPTURE, kt.DOWNLINK, 2, 3
+CAPTURE, DOWNLINK, DESATURATE, CHARGE = kt.CAPTURE, kt.DOWNLINK, kt.DESATURATE, kt.CHARGE
 """Task kinds (internal); CAPTURE covers every capture slot."""
 _KIND = {Action.DOWNLINK: DOWNLINK, Action.DESATURATE: DESATURATE, Action.CHARGE: CHARGE}
 IMAGE_STORE_TICKS = kt.IMAGE_STORE_TICKS

@@ -15,9 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sim.attitude import wheel_speeds
-from sim.tasking import DESATURATE
-from sim.vec3 import matvec, norm, to_first
-from sim.wheel_power import dither_activity_j, kinetic_energy_j, motor_energy_j
+from sim.kernels import power as kpw
+from sim.vec3 import to_first
 
 if TYPE_CHECKING:
     from sim.core import VectorConstellation
@@ -25,12 +24,7 @@ if TYPE_CHECKING:
 
 def apply_torques(env: VectorConstellation, alive: np.ndarray, dt: np.ndarray) -> None:
     """Add the disturbance torque over dt (B, 1) [s] and remove the desaturation impulse."""
-    sat = env.sat
-    env._h = env._h + env._torque * dt
-    desat_time = np.where(alive & (env.task_kind == DESATURATE), dt, 0.0)
-    h_norm = norm(env._h)
-    scale = np.where(h_norm > 0, np.maximum(0.0, 1.0 - sat.desat_torque * desat_time / np.maximum(h_norm, 1e-300)), 1.0)
-    env._h = env._h * scale
+    kpw.apply_torques(env._h, env._torque, dt.reshape(-1), alive, env.task_kind, env.sat.desat_torque)
 
 
 def tracking_energy_j(env: VectorConstellation, dt: np.ndarray) -> np.ndarray:
@@ -38,17 +32,11 @@ def tracking_energy_j(env: VectorConstellation, dt: np.ndarray) -> np.ndarray:
     the controller's limit cycle over the step dt (B, 1) [s] (slewing or holding: a slew's wheels are
     torque-saturated too; the slew's own net change is paid when it starts, :mod:`sim.tasking`)."""
     sat = env.sat
-    settled = matvec(env._att_settled, env._h) / sat.wheel_inertia
-    hold_u, hold_a = sat.hold_cycle()
-    dither = dither_activity_j(0.5 * (env._wheel_ref + settled), hold_u, hold_a, dt)
-    energy = motor_energy_j(
-        kinetic_energy_j(env._wheel_ref, sat.wheel_inertia),
-        kinetic_energy_j(settled, sat.wheel_inertia),
-        sat.wheel_e2m,
-        sat.wheel_m2e,
-        dither,
-    )
-    env._wheel_ref = settled
+    energy = np.empty_like(env.slew_dur)
+    kpw.tracking_energy(
+        env._att_settled, env._h, env._wheel_ref, dt.reshape(-1), sat.wheel_inertia, sat.hold_torque,
+        sat.hold_amplitude, sat.wheel_e2m, sat.wheel_m2e, energy,
+    )  # fmt: skip
     return energy
 
 

@@ -50,12 +50,12 @@ def image_ready(theta, tolerance, max_rate, max_accel, transfer, peak, total):
 
 
 @njit(cache=True, error_model="numpy")
-def excursion(perp, side, theta, turn):
+def excursion(perp, side, theta, cos_theta, sin_theta, turn):
     """Total variation of one body component q cos(phi) + r sin(phi) (q = ``perp``, r = ``side``) over
-    phi in [0, theta], given its turning point ``turn`` = atan2(r, q)
+    phi in [0, theta] (and its cosine and sine), given its turning point ``turn`` = atan2(r, q)
     (:func:`sim.attitude.momentum_transfer_time_s`)."""
     two_pi = 2.0 * np.pi
-    end = np.cos(theta) * perp + np.sin(theta) * side
+    end = cos_theta * perp + sin_theta * side
     variation = np.abs(end - perp)
     peak = turn + two_pi if turn < 0.0 else turn + 0.0
     opposite = peak + np.pi

@@ -22,7 +22,7 @@ from sim.kernels.slew import (
     stretch_energy,
 )
 
-CAPTURE, DOWNLINK = 0, 1  # sim.tasking's task kinds (that module imports this one)
+CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3  # sim.tasking's task kinds (that module imports them)
 IMAGE_STORE_TICKS = 1  # sim.tasking.IMAGE_STORE_TICKS
 
 
@@ -103,8 +103,10 @@ def start(
             )
             theta = theta_raw[e, i] if repoint else 0.0
             variation = 0.0
+            cos_theta, sin_theta = np.cos(theta), np.sin(theta)
             for r in range(3):
-                variation = np.maximum(variation, excursion(perp[r, e, i], side[r, e, i], theta, turn[r, e, i]))
+                v = excursion(perp[r, e, i], side[r, e, i], theta, cos_theta, sin_theta, turn[r, e, i])
+                variation = np.maximum(variation, v)
             transfer = variation / torque_max
             rest_s, rest_peak = slew_time(theta, rate, accel), peak_rate(theta, rate, accel)
             slew_s = np.maximum(rest_s, transfer)
