@@ -94,8 +94,9 @@ def start_tasks(env: VectorConstellation, act: np.ndarray) -> TaskStart:
     axis, h_now, h_new, perp, side = (np.empty(vec) for _ in range(5))
     c_now = env._att  # computed when time last moved (same t0)
     kt.new_pointing(
-        kind, tgt, env.mode, env.mode_tgt, env._tgt_ecef_cf, env.config.num_targets, *env._geo_args(env._geo),
-        c_now, env._h, new_mode, new_mode_tgt, new_ecef, c_new, trace_m1, length, axis, h_now, h_new, perp, side,
+        kind, tgt, env.alive, env.task_active, env.task_kind, env.task_tgt, env.mode, env.mode_tgt, env._tgt_ecef_cf,
+        env.config.num_targets, *env._geo_args(env._geo), c_now, env._h, new_mode, new_mode_tgt, new_ecef, c_new,
+        trace_m1, length, axis, h_now, h_new, perp, side,
     )  # fmt: skip
     # numpy's vector arctan2 (sim.kernels): the rotation angle and each wheel's turning point
     theta, turn = np.arctan2(length, trace_m1), np.arctan2(side, perp)

@@ -28,19 +28,26 @@ IMAGE_STORE_TICKS = 1  # sim.tasking.IMAGE_STORE_TICKS
 
 @njit(cache=True, error_model="numpy")
 def new_pointing(
-    kind, tgt, mode, mode_tgt, tgt_ecef, t_count, r_hat, v_hat, sun, cos_t, sin_t, radius, c_now, h, out_mode,
-    out_mode_tgt, out_ecef, c_new, trace_m1, length, axis, h_now, h_new, perp, side,
+    kind, tgt, alive, task_active, task_kind, task_tgt, mode, mode_tgt, tgt_ecef, t_count, r_hat, v_hat, sun,
+    cos_t, sin_t, radius, c_now, h, out_mode, out_mode_tgt, out_ecef, c_new, trace_m1, length, axis, h_now,
+    h_new, perp, side,
 ):  # fmt: skip
     """Per satellite: the pointing mode of its task ``kind`` (capture: the target, downlink: the Hill
     frame, else the Sun), its target's ECEF vector (``tgt_ecef`` (3, B * T)), the DCM ``c_new``, and of the
     rotation from ``c_now``: tr R - 1, |v| and the unit axis; the momentum ``h`` in both body frames and,
     for the momentum-limited slew time, its parts perpendicular to (``perp``) and across (``side`` =
-    -axis x h) the axis."""
+    -axis x h) the axis. Only satellites that start a task (live, not continuing theirs) are computed;
+    the others get zero rotation and momentum parts."""
     b, n = kind.shape
     for e in range(b):
         s_e = (sun[0, e], sun[1, e], sun[2, e])
         for i in range(n):
             k = kind[e, i]
+            if not alive[e, i] or (task_active[e, i] and k == task_kind[e, i] and tgt[e, i] == task_tgt[e, i]):
+                trace_m1[e, i], length[e, i] = 0.0, 0.0
+                for r in range(3):
+                    perp[r, e, i], side[r, e, i] = 0.0, 0.0
+                continue
             m = TARGET if k == CAPTURE else (HILL if k == DOWNLINK else SUN)
             mt = tgt[e, i] if k == CAPTURE else mode_tgt[e, i]
             out_mode[e, i], out_mode_tgt[e, i] = m, mt
@@ -102,36 +109,37 @@ def start(
                 new_mode[e, i] != mode[e, i] or new_mode_tgt[e, i] != mode_tgt[e, i] or theta_raw[e, i] > 1e-9
             )
             theta = theta_raw[e, i] if repoint else 0.0
-            variation = 0.0
-            cos_theta, sin_theta = np.cos(theta), np.sin(theta)
-            for r in range(3):
-                v = excursion(perp[r, e, i], side[r, e, i], theta, cos_theta, sin_theta, turn[r, e, i])
-                variation = np.maximum(variation, v)
-            transfer = variation / torque_max
+            transfer = 0.0  # no slew: the excursions are 0
+            if repoint:
+                variation = 0.0
+                cos_theta, sin_theta = np.cos(theta), np.sin(theta)
+                for r in range(3):
+                    v = excursion(perp[r, e, i], side[r, e, i], theta, cos_theta, sin_theta, turn[r, e, i])
+                    variation = np.maximum(variation, v)
+                transfer = variation / torque_max
             rest_s, rest_peak = slew_time(theta, rate, accel), peak_rate(theta, rate, accel)
             slew_s = np.maximum(rest_s, transfer)
             dur = slew_s + settle if theta > 1e-9 else 0.0
             peak = np.minimum(rest_peak, 2.0 * theta / np.maximum(slew_s, 1e-300))
-            w_max = 0.0
-            energy = 0.0
-            for r in range(3):
-                h_rate = inertia[i, r] * (peak * axis[r, e, i])
-                k0, k3 = h_now[r, e, i] / jw, h_new[r, e, i] / jw
-                k1, k2 = (h_now[r, e, i] - h_rate) / jw, (h_new[r, e, i] - h_rate) / jw
-                w_max = np.maximum(w_max, np.maximum(np.abs(k1), np.abs(k2)))
-                ke0, ke3 = kinetic(k0, jw), kinetic(k3, jw)
-                if hold_torque[i, r] > 0.0:  # the wheel holds in the controller's limit cycle: the duty shift
-                    per_wheel = duty_shift(ke0, ke3, e2m, m2e)
-                else:
-                    ke1, ke2 = kinetic(k1, jw), kinetic(k2, jw)
-                    per_wheel = stretch_energy(ke0, ke1, e2m, m2e, 0.0) + stretch_energy(ke1, ke2, e2m, m2e, 0.0)
-                    per_wheel = per_wheel + stretch_energy(ke2, ke3, e2m, m2e, 0.0)
-                energy = per_wheel if r == 0 else energy + per_wheel
-                if repoint:
-                    wheel_ref[r, e, i] = k3
-            slew_energy[e, i] = energy if repoint else 0.0
-            slew_wheel_fail[e, i] = repoint and w_max >= w_limit
+            slew_energy[e, i], slew_wheel_fail[e, i] = 0.0, False
             if repoint:
+                w_max = 0.0
+                energy = 0.0
+                for r in range(3):
+                    h_rate = inertia[i, r] * (peak * axis[r, e, i])
+                    k0, k3 = h_now[r, e, i] / jw, h_new[r, e, i] / jw
+                    k1, k2 = (h_now[r, e, i] - h_rate) / jw, (h_new[r, e, i] - h_rate) / jw
+                    w_max = np.maximum(w_max, np.maximum(np.abs(k1), np.abs(k2)))
+                    ke0, ke3 = kinetic(k0, jw), kinetic(k3, jw)
+                    if hold_torque[i, r] > 0.0:  # the wheel holds in the controller's limit cycle: the duty shift
+                        per_wheel = duty_shift(ke0, ke3, e2m, m2e)
+                    else:
+                        ke1, ke2 = kinetic(k1, jw), kinetic(k2, jw)
+                        per_wheel = stretch_energy(ke0, ke1, e2m, m2e, 0.0) + stretch_energy(ke1, ke2, e2m, m2e, 0.0)
+                        per_wheel = per_wheel + stretch_energy(ke2, ke3, e2m, m2e, 0.0)
+                    energy = per_wheel if r == 0 else energy + per_wheel
+                    wheel_ref[r, e, i] = k3
+                slew_energy[e, i], slew_wheel_fail[e, i] = energy, w_max >= w_limit
                 for r in range(3):
                     slew_axis[r, e, i] = axis[r, e, i]
                     for c in range(3):
