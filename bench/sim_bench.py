@@ -62,6 +62,8 @@ def _measure(num_envs: int, steps: int, python_loop: bool = False, horizon: int 
     else:
         env = VectorConstellation(scenario, num_envs=num_envs, seed=0)
         n = env.n
+        # one untimed step first: a compiled simulator loads its step kernels (sim.kernels) on first use
+        _run(env, 1, np.random.default_rng(1))
         t0, c0 = time.perf_counter(), time.process_time()
         env.reset(seed=1)
         reset_s = (time.perf_counter() - t0) / num_envs
