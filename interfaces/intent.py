@@ -102,12 +102,13 @@ def standing_claims(intents: Iterable[Intent]) -> list[Intent]:
     """The claims one sender's ``intents`` leave standing after the last of them, oldest first.
 
     In the order sent, each intent supersedes the earlier ones whose capture was still ahead when
-    it was sent (the sender changed its mind); the ones already due stay (it imaged those targets).
-    At most the newest :data:`CLAIMS_PER_SENDER` are kept. Expiry is the caller's (it needs a time).
+    it was sent (the sender changed its mind) and the earlier ones of its own target (it announced
+    that one again); the ones already due stay (it imaged those targets). At most the newest
+    :data:`CLAIMS_PER_SENDER` are kept. Expiry is the caller's (it needs a time).
     """
     kept: list[Intent] = []
     for intent in sorted(intents, key=lambda i: i.sent_time_s):
-        kept = [i for i in kept if i.capture_time_s <= intent.sent_time_s]
+        kept = [i for i in kept if i.capture_time_s <= intent.sent_time_s and i.target_id != intent.target_id]
         kept.append(intent)
     return kept[-CLAIMS_PER_SENDER:]
 

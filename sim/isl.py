@@ -194,11 +194,13 @@ class IntentLink:
 
     def _deliver(self, sel: slice | np.ndarray, due: np.ndarray) -> None:
         """Turn the messages ``due`` (B', N, N) into claims: each drops its sender's claims whose
-        capture was still ahead when it was sent and becomes the sender's newest claim."""
+        capture was still ahead when it was sent or of its own target, and becomes the sender's
+        newest claim (:func:`interfaces.intent.standing_claims`)."""
         tgt, cap = self.claim_tgt[sel], self.claim_capture[sel]
-        abandoned = due[..., None] & (cap > self.pend_sent[sel][..., None])
+        pend_tgt = self.pend_tgt[sel][..., None]
+        abandoned = due[..., None] & ((cap > self.pend_sent[sel][..., None]) | (tgt == pend_tgt))
         tgt, cap = np.where(abandoned, -1, tgt), np.where(abandoned, np.inf, cap)
-        new_tgt = np.concatenate([self.pend_tgt[sel][..., None], tgt[..., :-1]], axis=-1)
+        new_tgt = np.concatenate([pend_tgt, tgt[..., :-1]], axis=-1)
         new_cap = np.concatenate([self.pend_capture[sel][..., None], cap[..., :-1]], axis=-1)
         self.claim_tgt[sel] = np.where(due[..., None], new_tgt, tgt)
         self.claim_capture[sel] = np.where(due[..., None], new_cap, cap)

@@ -107,6 +107,8 @@ def test_a_newer_intent_supersedes_only_claims_still_ahead():
     assert standing_claims([changed, done, ahead]) == [done, changed]  # any order in
     table = NeighbourClaims.from_intents([ahead, changed, done, Intent(2, 9, 300.0, 100.0)])
     assert table.target_id.tolist() == [4, 6, 9] and table.sender.tolist() == [1, 1, 2]
+    again = Intent(1, 4, 210.0, 200.0)  # target 4 announced again: the newer claim replaces it
+    assert standing_claims([done, changed, again]) == [changed, again]
     many = [Intent(3, t, 10.0 * t, 10.0 * t) for t in range(CLAIMS_PER_SENDER + 3)]
     assert standing_claims(many) == many[-CLAIMS_PER_SENDER:]
 
