@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sim.config import GB_TO_BITS
+from sim.kernels.reward import capture_shares
 from sim.rows import row_any, row_count
 
 if TYPE_CHECKING:
@@ -47,17 +48,23 @@ class CaptureReward:
 
 
 def capture_reward(env: VectorConstellation, success: np.ndarray) -> CaptureReward:
-    """Reward the successful captures and mark their targets imaged (by anyone, by the satellite)."""
-    tgt_flat = env._env_t_base + np.maximum(env.task_tgt, 0)
-    first = success & ~env.imaged_any.reshape(-1)[tgt_flat]
-    same_tgt = (env.task_tgt[:, :, None] == env.task_tgt[:, None, :]) & first[:, None, :]
-    sharers = np.maximum(row_count(same_tgt), 1)
-    prio = env.tgt_priority.reshape(-1)[tgt_flat]
-    reward = np.where(first, prio / sharers, 0.0)
-    # only successes write: a scatter of False from another satellite of the env must not undo them
-    env.imaged_any.reshape(-1)[tgt_flat[success]] = True
-    env.imaged_self.reshape(-1)[(env._sat_t_base + np.maximum(env.task_tgt, 0))[success]] = True
-    env._list_dirty |= success
+    """Reward the successful captures and mark their targets imaged (by anyone, by the satellite).
+
+    Satellite i's share is p / n with n the satellites j of its env whose new capture is the same
+    target (one compiled pass per env, :mod:`sim.kernels.reward`)."""
+    b, n = success.shape
+    first, same_tgt, reward = np.empty((b, n), dtype=np.bool_), np.empty((b, n, n), dtype=np.bool_), np.empty((b, n))
+    capture_shares(
+        success,
+        env.task_tgt,
+        env.imaged_any,
+        env.imaged_self,
+        env.tgt_priority,
+        env._list_dirty,
+        first,
+        same_tgt,
+        reward,
+    )
     return CaptureReward(first=first, same_target=same_tgt, reward=reward, total=reward.sum(1))
 
 
