@@ -137,47 +137,42 @@ def uses_claims(spec: ObservationSpec) -> bool:
     return any(f.endswith(("_claimed", "_claim_capture")) for f in spec.fields)
 
 
-def default_spec(k: int = DEFAULT_K) -> ObservationSpec:
-    """The eomarl-v1 layout for ``k`` opportunity slots (paper Sec. II plus window close times)."""
+def _slot_spec(k: int, version: int, target_parts: tuple[str, ...], description: str) -> ObservationSpec:
+    """The eomarl-v<version> layout for ``k`` opportunity slots with ``target_parts`` per slot."""
     return ObservationSpec(
-        name="eomarl-v1" if k == DEFAULT_K else f"eomarl-v1-k{k}",
-        version=1,
+        name=f"eomarl-v{version}" if k == DEFAULT_K else f"eomarl-v{version}-k{k}",
+        version=version,
         k=k,
         time_scale_s=5700.0,
         fields=(
             "battery_fraction",
             "storage_fraction",
             *_WHEELS,
-            *_target_fields(k, ("priority", "open", "close")),
+            *_target_fields(k, target_parts),
             "station_open",
             "station_close",
             "eclipse_start",
             "eclipse_end",
             "time_fraction",
         ),
-        description="Paper Sec. II observation with target window close times added.",
+        description=description,
+    )
+
+
+def default_spec(k: int = DEFAULT_K) -> ObservationSpec:
+    """The eomarl-v1 layout for ``k`` opportunity slots (paper Sec. II plus window close times)."""
+    return _slot_spec(
+        k, 1, ("priority", "open", "close"), "Paper Sec. II observation with target window close times added."
     )
 
 
 def intent_spec(k: int = DEFAULT_K) -> ObservationSpec:
     """The eomarl-v2 layout: eomarl-v1 plus, per listed target, a neighbour's claim and its capture time."""
-    return ObservationSpec(
-        name="eomarl-v2" if k == DEFAULT_K else f"eomarl-v2-k{k}",
-        version=2,
-        k=k,
-        time_scale_s=5700.0,
-        fields=(
-            "battery_fraction",
-            "storage_fraction",
-            *_WHEELS,
-            *_target_fields(k, ("priority", "open", "close", *CLAIM_PARTS)),
-            "station_open",
-            "station_close",
-            "eclipse_start",
-            "eclipse_end",
-            "time_fraction",
-        ),
-        description="eomarl-v1 plus neighbours' intent claims per listed target (inter-satellite link).",
+    return _slot_spec(
+        k,
+        2,
+        ("priority", "open", "close", *CLAIM_PARTS),
+        "eomarl-v1 plus neighbours' intent claims per listed target (inter-satellite link).",
     )
 
 
