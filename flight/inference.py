@@ -263,18 +263,10 @@ class FlightPolicy(OnnxPolicy):
 class JointFlightPolicy(OnnxPolicy):
     """A centralised (cppo) joint policy, for a hub that observes every satellite at once."""
 
-    def __init__(
-        self,
-        session: ort.InferenceSession,
-        spec: ObservationSpec,
-        manifest: dict,
-        path: Path,
-        file: str,
-        satellites: Sequence[int],
-        bundle_id: str = "",
-    ) -> None:
-        super().__init__(session, spec, manifest, path, file, satellites, bundle_id)
-        self.n = len(self.satellites)
+    @property
+    def n(self) -> int:
+        """How many satellites the joint policy decides for."""
+        return len(self.satellites)
 
     def decide(self, obs: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Greedy actions (N,) int64 and logits (N, A) from observations (N, obs_dim) and masks (N, A)."""
