@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
+import json
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -22,3 +25,18 @@ def write_block(doc: Path, start: str, end: str, body: str, section: str, empty:
     tmp = doc.with_suffix(doc.suffix + ".tmp")
     tmp.write_text(text)
     tmp.replace(doc)
+
+
+def render_main(description: str, result: Path, doc: Path, render: Callable[[dict], str], write_doc: Callable) -> None:
+    """The command line of a benchmark that keeps a table in ``doc``: print the table of the
+    ``result`` JSON, or with ``--render`` rewrite it in ``doc`` through ``write_doc(result)``."""
+    shown = f"{doc.parent.name}/{doc.name}"
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--render", action="store_true", help=f"rewrite the table in {shown}")
+    args = parser.parse_args()
+    data = json.loads(result.read_text())
+    if args.render:
+        write_doc(data)
+        print(f"wrote {doc}")
+    else:
+        print(render(data))

@@ -14,13 +14,11 @@ previous task went on) and safe fallbacks (charge), what each kill cost, the har
 
 from __future__ import annotations
 
-import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
 
-from bench.doc_block import write_block
+from bench.doc_block import render_main, write_block
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULT = ROOT / "bench" / "results" / "sitl_realtime.json"
@@ -183,15 +181,7 @@ def write_doc(result: dict, doc: Path = DOC) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--render", action="store_true", help="rewrite the table in docs/reliability.md")
-    args = parser.parse_args()
-    result = json.loads(RESULT.read_text())
-    if args.render:
-        write_doc(result)
-        print(f"wrote {DOC}")
-    else:
-        print(render(result))
+    render_main(__doc__.splitlines()[0], RESULT, DOC, render, write_doc)
 
 
 if __name__ == "__main__":

@@ -32,14 +32,12 @@ against N between 16 and 64: 1 is linear, 2 quadratic. ``python -m bench.train_s
 
 from __future__ import annotations
 
-import argparse
 import gc
-import json
 import math
 import time
 from pathlib import Path
 
-from bench.doc_block import write_block
+from bench.doc_block import render_main, write_block
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULT = ROOT / "bench" / "results" / "train_scale.json"
@@ -406,15 +404,7 @@ def write_doc(result: dict, doc: Path = DOC) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--render", action="store_true", help="rewrite the table in docs/constellations.md")
-    args = parser.parse_args()
-    result = json.loads(RESULT.read_text())
-    if args.render:
-        write_doc(result)
-        print(f"wrote {DOC}")
-    else:
-        print(render(result))
+    render_main(__doc__.splitlines()[0], RESULT, DOC, render, write_doc)
 
 
 if __name__ == "__main__":
