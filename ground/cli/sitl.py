@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shlex
+from contextlib import contextmanager
 from pathlib import Path
 
 import typer
@@ -58,29 +59,87 @@ def sitl_command(
     ),
 ) -> None:
     """Simulator + one eomarl-flight process per satellite over signed MAVLink on loopback."""
+    from ground.sitl.faults import FaultSpec
+    from ground.sitl.mission import SitlOptions
+    from ground.sitl.report import build_report
+    from ground.viz.sitl_report import write_report
+    from ground.viz.web.live import MissionView
+    from sim import get_scenario
+
+    port = view_port if view else None
+    with _flight_processes_stopped():
+        check_view_options(port or 0, "127.0.0.1", view_for, ("--view-port", "--host", "--view-for"))
+        clock, speed = _check(
+            seed, episodes, clock, speed, realtime, deadline, decision_timeout, inprocess, bundle, out
+        )
+        spec = FaultSpec.parse(faults)
+        number(base_port, "--base-port", ge=1, le=65535, integer=True)
+        if inprocess and base_port is not None:
+            raise OptionError("--inprocess opens no links: it cannot be combined with --base-port")
+        if (bundle is None) == (rule_policy is None):
+            fail(
+                "give exactly one policy: --bundle DIR (eomarl export) or --rule-policy NAME "
+                f"({', '.join(sorted(RULE_POLICIES))})"
+            )
+        cfg = get_scenario(scenario)
+        if bundle is not None:
+            _check_bundle_fits(bundle, cfg)
+        policy = str(bundle) if bundle is not None else f"rule:{rule_policy}"
+        mode = "in-process" if inprocess else ("lockstep" if clock == "lockstep" else f"real time x{speed:g}")
+        options = None
+        if not inprocess:
+            options = SitlOptions(
+                bundle=bundle,
+                rule_policy=None if bundle is not None else rule_policy,
+                decision_timeout_s=decision_timeout,
+                clock=clock,
+                speed=speed,
+                deadline_s=deadline,
+                faults=spec,
+                fault_seed=seed,
+                flight_command=shlex.split(flight_command) if flight_command else None,
+                base_port=base_port,
+            )
+        watch = MissionView(cfg, seed, out, port=port)
+        if watch.url:
+            console.print(f"mission viewer: {watch.url}")
+        try:
+            status = (
+                f"mission {cfg.name} ({mode}): {episodes} episode(s), {cfg.num_satellites} satellites, "
+                f"policy {policy}, faults {spec.describe()} ..."
+            )
+            records, sitl, ref_records = _fly(
+                cfg, seed, episodes, bundle, rule_policy, options, reference, out, status, watch
+            )
+            watch.finish(records)
+        except BaseException:
+            watch.stop()
+            raise
+        report = build_report(
+            out.name,
+            cfg.name,
+            seed,
+            records,
+            k=cfg.k,
+            sitl=sitl,
+            faults=spec.describe(),
+            policy=policy,
+            reference=ref_records,
+        )
+        write_report(out, report, records, cfg.k, scenario=cfg, event_logs=sitl.event_logs if sitl else None)
+        _print(report, cfg.name, mode, out)
+        if watch.server is not None:
+            _linger(watch, out, view_for)
+
+
+@contextmanager
+def _flight_processes_stopped():
+    """Input and OS errors as one-line CLI errors; Ctrl-C or SIGTERM/SIGHUP stop the flight processes."""
     from ground.sitl.processes import HarnessTerminated, terminate_raises
 
     try:
         with terminate_raises():
-            _run(
-                scenario,
-                bundle,
-                rule_policy,
-                seed,
-                episodes,
-                faults,
-                clock,
-                speed,
-                realtime,
-                deadline,
-                reference,
-                decision_timeout,
-                inprocess,
-                flight_command,
-                out,
-                base_port=base_port,
-                view=(view_port if view else None, view_for),
-            )
+            yield
     except EomarlError as exc:
         fail(exc)
     except OSError as exc:
@@ -113,95 +172,6 @@ def _check(seed, episodes, clock, speed, realtime, deadline, decision_timeout, i
     input_dir(bundle, "--bundle")
     output_dir(out, "--out")
     return clock, 1.0 if speed is None else speed
-
-
-def _run(
-    scenario,
-    bundle,
-    rule_policy,
-    seed,
-    episodes,
-    faults,
-    clock,
-    speed,
-    realtime,
-    deadline,
-    reference,
-    decision_timeout,
-    inprocess,
-    flight_command,
-    out,
-    *,
-    base_port: int | None = None,
-    view=(None, None),
-) -> None:
-    from ground.sitl.faults import FaultSpec
-    from ground.sitl.mission import SitlOptions
-    from ground.sitl.report import build_report
-    from ground.viz.sitl_report import write_report
-    from ground.viz.web.live import MissionView
-    from sim import get_scenario
-
-    check_view_options(view[0] or 0, "127.0.0.1", view[1], ("--view-port", "--host", "--view-for"))
-    clock, speed = _check(seed, episodes, clock, speed, realtime, deadline, decision_timeout, inprocess, bundle, out)
-    spec = FaultSpec.parse(faults)
-    number(base_port, "--base-port", ge=1, le=65535, integer=True)
-    if inprocess and base_port is not None:
-        raise OptionError("--inprocess opens no links: it cannot be combined with --base-port")
-    if (bundle is None) == (rule_policy is None):
-        fail(
-            "give exactly one policy: --bundle DIR (eomarl export) or --rule-policy NAME "
-            f"({', '.join(sorted(RULE_POLICIES))})"
-        )
-    cfg = get_scenario(scenario)
-    if bundle is not None:
-        _check_bundle_fits(bundle, cfg)
-    policy = str(bundle) if bundle is not None else f"rule:{rule_policy}"
-    mode = "in-process" if inprocess else ("lockstep" if clock == "lockstep" else f"real time x{speed:g}")
-    options = None
-    if not inprocess:
-        options = SitlOptions(
-            bundle=bundle,
-            rule_policy=None if bundle is not None else rule_policy,
-            decision_timeout_s=decision_timeout,
-            clock=clock,
-            speed=speed,
-            deadline_s=deadline,
-            faults=spec,
-            fault_seed=seed,
-            flight_command=shlex.split(flight_command) if flight_command else None,
-            base_port=base_port,
-        )
-    watch = MissionView(cfg, seed, out, port=view[0])
-    if watch.url:
-        console.print(f"mission viewer: {watch.url}")
-    try:
-        status = (
-            f"mission {cfg.name} ({mode}): {episodes} episode(s), {cfg.num_satellites} satellites, "
-            f"policy {policy}, faults {spec.describe()} ..."
-        )
-        records, sitl, ref_records = _fly(
-            cfg, seed, episodes, bundle, rule_policy, options, reference, out, status, watch
-        )
-        watch.finish(records)
-    except BaseException:
-        watch.stop()
-        raise
-    report = build_report(
-        out.name,
-        cfg.name,
-        seed,
-        records,
-        k=cfg.k,
-        sitl=sitl,
-        faults=spec.describe(),
-        policy=policy,
-        reference=ref_records,
-    )
-    write_report(out, report, records, cfg.k, scenario=cfg, event_logs=sitl.event_logs if sitl else None)
-    _print(report, cfg.name, mode, out)
-    if watch.server is not None:
-        _linger(watch, out, view[1])
 
 
 def _linger(watch, out: Path, seconds: float | None) -> None:
