@@ -89,6 +89,22 @@ def evaluate(
     }
 
 
+def episode_rows(result: dict) -> list[dict]:
+    """One dict of floats per episode of a :func:`sim.rollout.run_episodes` result: return, unique
+    and total captures, downlinked data (GB), failures and decision steps."""
+    return [
+        {
+            "return": float(result["return"][i]),
+            "unique_captures": float(result["unique_captures"][i]),
+            "captures": float(result["captures"][i]),
+            "downlinked_gb": float(result["downlinked_bits"][i]) / GB_TO_BITS,
+            "failures": float(result["failures"][i]),
+            "steps": float(result["steps"][i]),
+        }
+        for i in range(len(result["return"]))
+    ]
+
+
 def results_table(results: list[dict], title: str = "evaluation"):
     """A rich Table of mean ± std per metric, failed-episode and duplicate-image shares, one row per result;
     a "% of bound" column where a result has ``percent_of_bound`` (``eomarl eval --bound``)."""

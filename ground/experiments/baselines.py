@@ -26,8 +26,8 @@ def play(scenario, policy: str, episodes: int, seed: int = 0, num_envs: int = 16
     ``supervisor``: a :class:`flight.config.SupervisorConfig` to pass every action through the
     flight supervisor (None: the bare rule).
     """
+    from ground.evaluate import episode_rows
     from ground.policies import policy_factory
-    from sim.config import GB_TO_BITS
     from sim.rollout import duplicate_share, failure_share, run_episodes
     from sim.scenarios import get_scenario
 
@@ -47,18 +47,7 @@ def play(scenario, policy: str, episodes: int, seed: int = 0, num_envs: int = 16
         factory = supervised(build, supervisor)
         label = f"{label}+supervisor"
     result = run_episodes(cfg, factory, episodes, seed=seed, num_envs=max(1, min(num_envs, episodes)))
-    rows = [
-        {
-            "return": float(result["return"][i]),
-            "unique_captures": float(result["unique_captures"][i]),
-            "captures": float(result["captures"][i]),
-            "downlinked_gb": float(result["downlinked_bits"][i]) / GB_TO_BITS,
-            "failures": float(result["failures"][i]),
-            "steps": float(result["steps"][i]),
-            "cut_short": bool(result["cut_short"][i]),
-        }
-        for i in range(episodes)
-    ]
+    rows = [{**row, "cut_short": bool(cut)} for row, cut in zip(episode_rows(result), result["cut_short"], strict=True)]
     keys = ("return", "unique_captures", "captures", "downlinked_gb", "failures", "steps")
     return {
         "policy": label,

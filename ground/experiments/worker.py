@@ -188,10 +188,10 @@ def action_frequencies(run_dir: Path, episodes: int, seed: int, num_envs: int = 
     Also counts each satellite's successful images and the team's unique and total images
     (duplicates = total - unique: images of targets someone had already imaged).
     """
+    from ground.evaluate import episode_rows
     from ground.policies import policy_factory
     from interfaces.actions import action_count
     from sim import validate_config
-    from sim.config import GB_TO_BITS
     from sim.rollout import episode_quota, run_episodes
 
     policy = ckpt.load_policy(run_dir, "last")
@@ -211,17 +211,6 @@ def action_frequencies(run_dir: Path, episodes: int, seed: int, num_envs: int = 
         return decide
 
     result = run_episodes(cfg, factory, episodes, seed=seed, num_envs=b, on_step=tally.on_step)
-    per_episode = [
-        {
-            "return": float(result["return"][i]),
-            "unique_captures": float(result["unique_captures"][i]),
-            "captures": float(result["captures"][i]),
-            "downlinked_gb": float(result["downlinked_bits"][i]) / GB_TO_BITS,
-            "failures": float(result["failures"][i]),
-            "steps": float(result["steps"][i]),
-        }
-        for i in range(len(result["return"]))
-    ]
     counts = tally.counts
     totals = counts.sum(1, keepdims=True)
     return {
@@ -234,7 +223,7 @@ def action_frequencies(run_dir: Path, episodes: int, seed: int, num_envs: int = 
         "action_counts": counts.tolist(),
         "action_freq": (counts / np.maximum(totals, 1)).tolist(),
         "images_per_satellite": tally.images.tolist(),
-        "per_episode": per_episode,
+        "per_episode": episode_rows(result),
     }
 
 
