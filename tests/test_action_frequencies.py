@@ -13,22 +13,14 @@ from ground.rl.train import train
 pytestmark = pytest.mark.slow  # trains a small run first
 
 torch.set_num_threads(1)
-SCENARIO_TOML = """name = "cluster-tiny"
-num_targets = 100
-episode_duration_s = 1200.0
-[constellation]
-kind = "cluster"
-num_satellites = 2
-"""
 SETS = ["num_envs=4", "rollout_steps=8", "hidden=[8,8]", "ppo_epochs=1", "num_minibatches=1"]
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
+def run(tmp_path_factory, tiny_scenario):
     d = tmp_path_factory.mktemp("freq")
-    (d / "s.toml").write_text(SCENARIO_TOML)
     overrides = dict(parse_override(s) for s in SETS)
-    train("mappo", d / "s.toml", steps=64, seed=3, overrides=overrides, out=d / "run", tensorboard=False)
+    train("mappo", tiny_scenario, steps=64, seed=3, overrides=overrides, out=d / "run", tensorboard=False)
     return d / "run"
 
 

@@ -21,13 +21,6 @@ from sim.core import VectorConstellation
 torch.set_num_threads(1)
 SETS = ["num_envs=4", "rollout_steps=8", "hidden=[8,8]", "ppo_epochs=1", "num_minibatches=1", "checkpoint_every=1"]
 OVERRIDES = dict(parse_override(s) for s in SETS)
-SCENARIO_TOML = """name = "cluster-tiny"
-num_targets = 100
-episode_duration_s = 1200.0
-[constellation]
-kind = "cluster"
-num_satellites = 2
-"""
 
 
 class _Payload:
@@ -45,11 +38,9 @@ def _payload_bytes(marker: Path) -> bytes:
 
 
 @pytest.fixture
-def run(tmp_path) -> Path:
-    scenario = tmp_path / "cluster-tiny.toml"
-    scenario.write_text(SCENARIO_TOML)
+def run(tmp_path, tiny_scenario) -> Path:
     out = tmp_path / "run"
-    train("mappo", scenario, steps=2 * 4 * 8, seed=3, overrides=OVERRIDES, out=out, tensorboard=False)
+    train("mappo", tiny_scenario, steps=2 * 4 * 8, seed=3, overrides=OVERRIDES, out=out, tensorboard=False)
     return out
 
 

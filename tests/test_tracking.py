@@ -6,7 +6,6 @@ from __future__ import annotations
 import io
 import json
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,20 +22,6 @@ from ground.rl.train import Trainer, make_run_config, train
 torch.set_num_threads(1)
 SETS = ["num_envs=8", "rollout_steps=16", "hidden=[16,16]", "ppo_epochs=1", "num_minibatches=2"]
 OVERRIDES = dict(parse_override(s) for s in SETS)
-SCENARIO_TOML = """name = "cluster-mini"
-num_targets = 200
-episode_duration_s = 1500.0
-[constellation]
-kind = "cluster"
-num_satellites = 4
-"""
-
-
-@pytest.fixture
-def scenario(tmp_path) -> Path:
-    path = tmp_path / "cluster-mini.toml"
-    path.write_text(SCENARIO_TOML)
-    return path
 
 
 def test_provenance_records_git_libraries_machine(tmp_path):
@@ -76,11 +61,11 @@ def test_budget_rounding_sentence():
 
 
 @pytest.mark.slow
-def test_run_records_provenance_hparams_and_satellite_scalars(tmp_path, scenario):
+def test_run_records_provenance_hparams_and_satellite_scalars(tmp_path, mini_scenario):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     run = tmp_path / "run"
-    result = train("mappo", scenario, steps=1000, out=run, overrides=OVERRIDES)
+    result = train("mappo", mini_scenario, steps=1000, out=run, overrides=OVERRIDES)
     assert result.env_steps == 1024
     config = json.loads((run / "config.json").read_text())
     assert config["provenance"]["libraries"]["torch"] == torch.__version__
@@ -108,8 +93,8 @@ def test_run_records_provenance_hparams_and_satellite_scalars(tmp_path, scenario
     assert load_trainer(run).update == result.updates
 
 
-def test_satellite_sums_survive_checkpoint(tmp_path, scenario):
-    run = make_run_config("mappo", scenario, overrides=OVERRIDES)
+def test_satellite_sums_survive_checkpoint(tmp_path, mini_scenario):
+    run = make_run_config("mappo", mini_scenario, overrides=OVERRIDES)
     trainer = Trainer(run, tmp_path / "r", tensorboard=False)
     trainer.collect()
     assert trainer.sat_stats.running.any()
@@ -120,8 +105,8 @@ def test_satellite_sums_survive_checkpoint(tmp_path, scenario):
 
 
 @pytest.mark.slow
-def test_plain_progress_lines_when_piped(scenario):
-    run = make_run_config("ippo", scenario, overrides={**OVERRIDES, "total_env_steps": 300})
+def test_plain_progress_lines_when_piped(mini_scenario):
+    run = make_run_config("ippo", mini_scenario, overrides={**OVERRIDES, "total_env_steps": 300})
     trainer = Trainer(run, None, tensorboard=False)
     stream = io.StringIO()
     bar = PlainProgress(trainer, stream, every_s=0.0)
@@ -133,7 +118,7 @@ def test_plain_progress_lines_when_piped(scenario):
 
 
 @pytest.mark.slow
-def test_train_cli_piped_output_notice_and_learning_curve(tmp_path, scenario):
+def test_train_cli_piped_output_notice_and_learning_curve(tmp_path, mini_scenario):
     from PIL import Image
 
     app = typer.Typer()
@@ -144,7 +129,7 @@ def test_train_cli_piped_output_notice_and_learning_curve(tmp_path, scenario):
         "--algo",
         "ippo",
         "--scenario",
-        str(scenario),
+        str(mini_scenario),
         "--steps",
         "300",
         "--out",
@@ -171,7 +156,7 @@ def test_train_cli_piped_output_notice_and_learning_curve(tmp_path, scenario):
     assert png.exists()
 
 
-def test_tracker_errors_are_one_line_before_training(tmp_path, scenario):
+def test_tracker_errors_are_one_line_before_training(tmp_path, mini_scenario):
     app = typer.Typer()
     register(app)
     run = tmp_path / "run"
@@ -180,7 +165,7 @@ def test_tracker_errors_are_one_line_before_training(tmp_path, scenario):
         "--algo",
         "ippo",
         "--scenario",
-        str(scenario),
+        str(mini_scenario),
         "--steps",
         "128",
         "--out",

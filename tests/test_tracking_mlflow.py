@@ -25,13 +25,6 @@ from mlflow.tracking import MlflowClient  # noqa: E402
 
 torch.set_num_threads(1)
 SETS = ["num_envs=8", "rollout_steps=16", "hidden=[16,16]", "ppo_epochs=1", "num_minibatches=2"]
-SCENARIO_TOML = """name = "cluster-mini"
-num_targets = 200
-episode_duration_s = 1500.0
-[constellation]
-kind = "cluster"
-num_satellites = 4
-"""
 
 
 @pytest.fixture
@@ -42,10 +35,8 @@ def app() -> typer.Typer:
 
 
 @pytest.fixture
-def train_args(tmp_path, monkeypatch):
+def train_args(tmp_path, monkeypatch, mini_scenario):
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
-    scenario = tmp_path / "cluster-mini.toml"
-    scenario.write_text(SCENARIO_TOML)
 
     def args(run: Path, steps: int = 384, tensorboard: bool = False) -> list[str]:
         return [
@@ -53,7 +44,7 @@ def train_args(tmp_path, monkeypatch):
             "--algo",
             "ippo",
             "--scenario",
-            str(scenario),
+            str(mini_scenario),
             "--steps",
             str(steps),
             "--out",

@@ -26,21 +26,7 @@ pytestmark = pytest.mark.slow  # trains, kills and resumes runs
 torch.set_num_threads(1)
 SETS = ["num_envs=8", "rollout_steps=16", "hidden=[16,16]", "ppo_epochs=2", "num_minibatches=2", "checkpoint_every=1"]
 OVERRIDES = dict(parse_override(s) for s in SETS)
-SCENARIO_TOML = """name = "cluster-mini"
-num_targets = 200
-episode_duration_s = 1500.0
-[constellation]
-kind = "cluster"
-num_satellites = 4
-"""
 UPDATE_STEPS = 8 * 16
-
-
-@pytest.fixture
-def scenario(tmp_path) -> Path:
-    path = tmp_path / "cluster-mini.toml"
-    path.write_text(SCENARIO_TOML)
-    return path
 
 
 def _rows(run: Path) -> list[dict]:
@@ -58,9 +44,9 @@ def _assert_same_state(a: dict, b: dict) -> None:
         assert torch.equal(a[k], b[k]), k
 
 
-def test_run_directory_layout(tmp_path, scenario):
+def test_run_directory_layout(tmp_path, mini_scenario):
     run = tmp_path / "run"
-    result = train("mappo", scenario, steps=3 * UPDATE_STEPS, seed=2, overrides=OVERRIDES, out=run)
+    result = train("mappo", mini_scenario, steps=3 * UPDATE_STEPS, seed=2, overrides=OVERRIDES, out=run)
     assert result.updates == 3 and result.env_steps == 3 * UPDATE_STEPS
     config = json.loads((run / "config.json").read_text())
     assert config["algo"] == "mappo" and config["scenario"] == "cluster-mini" and config["seed"] == 2
@@ -89,14 +75,16 @@ def test_run_directory_layout(tmp_path, scenario):
     assert last["meta"]["update"] == 3 and "train" in last
     assert "train" not in ckpt.read_checkpoint(run / "checkpoints" / "best.pt")
     with pytest.raises(ckpt.CheckpointError, match="--resume"):
-        train("mappo", scenario, steps=UPDATE_STEPS, seed=2, overrides=OVERRIDES, out=run)
+        train("mappo", mini_scenario, steps=UPDATE_STEPS, seed=2, overrides=OVERRIDES, out=run)
 
 
 @pytest.mark.parametrize("algo", ["mappo", "happo"])
-def test_resume_is_bit_for_bit(tmp_path, scenario, algo):
+def test_resume_is_bit_for_bit(tmp_path, mini_scenario, algo):
     steps = 5 * UPDATE_STEPS
-    straight = train(algo, scenario, steps=steps, seed=7, overrides=OVERRIDES, out=tmp_path / "a", tensorboard=False)
-    run = make_run_config(algo, scenario, seed=7, overrides={**OVERRIDES, "total_env_steps": steps})
+    straight = train(
+        algo, mini_scenario, steps=steps, seed=7, overrides=OVERRIDES, out=tmp_path / "a", tensorboard=False
+    )
+    run = make_run_config(algo, mini_scenario, seed=7, overrides={**OVERRIDES, "total_env_steps": steps})
     b = tmp_path / "b"
     b.mkdir()
     (b / "config.json").write_text(json.dumps(run.model_dump(mode="json")))
@@ -113,7 +101,7 @@ def test_resume_is_bit_for_bit(tmp_path, scenario, algo):
             assert all(torch.equal(pa[k], pb[k]) for k in pa)
 
 
-def test_sigkill_mid_run_then_resume(tmp_path, scenario):
+def test_sigkill_mid_run_then_resume(tmp_path, mini_scenario):
     run, total = tmp_path / "killed", 40 * UPDATE_STEPS
     cmd = [
         sys.executable,
@@ -122,7 +110,7 @@ def test_sigkill_mid_run_then_resume(tmp_path, scenario):
         "--algo",
         "mappo",
         "--scenario",
-        str(scenario),
+        str(mini_scenario),
         "--seed",
         "3",
         "--steps",
@@ -164,7 +152,7 @@ def test_sigkill_mid_run_then_resume(tmp_path, scenario):
     assert final["meta"]["env_steps"] == total
     # and it is exactly where an uninterrupted run gets
     straight = train(
-        "mappo", scenario, steps=total, seed=3, overrides=OVERRIDES, out=tmp_path / "straight", tensorboard=False
+        "mappo", mini_scenario, steps=total, seed=3, overrides=OVERRIDES, out=tmp_path / "straight", tensorboard=False
     )
     _assert_same_state(straight.algo.state_dict(), final["model"])
     assert _deterministic(_rows(tmp_path / "straight")) == _deterministic(_rows(run))
@@ -172,9 +160,9 @@ def test_sigkill_mid_run_then_resume(tmp_path, scenario):
 
 # ------------------------------------------------------------------ errors
 @pytest.fixture
-def small_run(tmp_path, scenario) -> Path:
+def small_run(tmp_path, mini_scenario) -> Path:
     run = tmp_path / "small"
-    train("mappo", scenario, steps=2 * UPDATE_STEPS, seed=1, overrides=OVERRIDES, out=run, tensorboard=False)
+    train("mappo", mini_scenario, steps=2 * UPDATE_STEPS, seed=1, overrides=OVERRIDES, out=run, tensorboard=False)
     return run
 
 
@@ -204,9 +192,9 @@ def test_missing_checkpoint_and_run_dir(tmp_path, small_run):
         resume(small_run, tensorboard=False)
 
 
-def test_mismatched_checkpoint_is_a_clear_error(tmp_path, scenario, small_run):
+def test_mismatched_checkpoint_is_a_clear_error(tmp_path, mini_scenario, small_run):
     other = tmp_path / "other"
-    train("ippo", scenario, steps=UPDATE_STEPS, seed=1, overrides=OVERRIDES, out=other, tensorboard=False)
+    train("ippo", mini_scenario, steps=UPDATE_STEPS, seed=1, overrides=OVERRIDES, out=other, tensorboard=False)
     (small_run / "checkpoints" / "last.pt").write_bytes((other / "checkpoints" / "last.pt").read_bytes())
     with pytest.raises(ckpt.CheckpointError, match="does not match its config.json: algo"):
         resume(small_run, tensorboard=False)
