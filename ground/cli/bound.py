@@ -6,10 +6,9 @@ from pathlib import Path
 
 import typer
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from ground.cli.common import console, friendly, number, output_file
+from ground.cli.common import console, friendly, number, output_file, task_progress
 
 
 @friendly(interrupted="nothing written")
@@ -29,14 +28,7 @@ def bound_command(
     number(time_limit, "--time-limit", gt=0)
     number(workers, "--workers", ge=1, integer=True)
     output_file(json_out, "--json")
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
-    ) as bar:
+    with task_progress() as bar:
         task = bar.add_task(f"bound {scenario}", total=episodes)
         result = bound_episodes(
             scenario,

@@ -34,6 +34,21 @@ from interfaces.errors import EomarlError
 console = Console(highlight=False, width=None if sys.stdout.isatty() else 140)
 
 
+def task_progress():
+    """The progress bar of a command that works through counted tasks (episodes, table rows): the
+    task's description, a bar, done/total and the elapsed time; it vanishes when the work ends."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+    )
+
+
 def friendly(interrupted: str | None = None) -> Callable:
     """Decorate a command: an :class:`EomarlError` or an :class:`OSError` prints one red line and
     exits 2 (never a traceback); Ctrl-C prints ``interrupted`` (what survived) and exits 130."""

@@ -12,10 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from ground.cli.common import console, number, output_file
+from ground.cli.common import console, number, output_file, task_progress
 from interfaces.errors import EomarlError
 
 sim_app = typer.Typer(help="Inspect and run the simulator.", no_args_is_help=True)
@@ -103,14 +102,7 @@ def sim_rollout(
         number(seed, "--seed", ge=0, integer=True)
         number(num_envs, "--num-envs", ge=0, integer=True)
         output_file(json_out, "--json")
-        with Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=console,
-            transient=True,
-        ) as bar:
+        with task_progress() as bar:
             for name in policy:
                 task = bar.add_task(f"{scenario} / {name}", total=episodes)
                 results[name] = run_episodes(

@@ -13,7 +13,17 @@ from pathlib import Path
 
 import typer
 
-from ground.cli.common import console, friendly, input_dir, input_file, input_path, number, output_dir, output_file
+from ground.cli.common import (
+    console,
+    friendly,
+    input_dir,
+    input_file,
+    input_path,
+    number,
+    output_dir,
+    output_file,
+    task_progress,
+)
 from ground.rl.algo_names import ALGOS
 
 _friendly = friendly("the last checkpoint is intact; continue with --resume")
@@ -278,21 +288,13 @@ def baselines_command(
     number(seed, "--seed", ge=0, integer=True)
     number(num_envs, "--num-envs", ge=1, integer=True)
     output_dir(out, "--out")
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from ground.experiments.baselines import TABLE_SCENARIOS, baseline_table, table_markdown
     from ground.io import write_bytes_atomic, write_json_atomic
     from interfaces.baselines import RULE_NAMES
 
     scenarios = tuple(scenario) if scenario else TABLE_SCENARIOS
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        transient=True,
-    ) as bar:
+    with task_progress() as bar:
         task = bar.add_task("baselines", total=2 * len(scenarios) * len(RULE_NAMES))
         rows = baseline_table(
             scenarios,
