@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.flight_process import bench_env, start_flight
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -53,35 +55,8 @@ def _start_flight(tmp: Path, key_file: Path, policy_args: list[str], window: int
         f'[housekeeping]\nlatency_window = {window}\n[events]\nbus_min_severity = "WARNING"\n'
         f"[bundle]\ntrusted_keys = {json.dumps(trusted_key_strings(ground_trust()))}\n"
     )
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "flight",
-            *policy_args,
-            "--sat-id",
-            "0",
-            "--connect",
-            "udpin:127.0.0.1:0",
-            "--key",
-            str(key_file),
-            "--config",
-            str(cfg),
-            "--event-log",
-            str(tmp / "events.jsonl"),
-        ],
-        cwd=ROOT,
-        env=env,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    line = proc.stderr.readline()
-    if "listening on" not in line:
-        proc.kill()
-        raise RuntimeError(f"flight process did not start: {line}{proc.stderr.read()}")
-    host, port = line.strip().rsplit(":", 2)[-2:]
-    return proc, (host, int(port))
+    proc, host, port = start_flight(key_file, cfg, *policy_args, "--event-log", str(tmp / "events.jsonl"))
+    return proc, (host, port)
 
 
 def _stop_flight(proc: subprocess.Popen, tmp: Path) -> dict:
@@ -220,8 +195,9 @@ def _export_bundle(out: Path) -> Path | None:
         "obs = r.uniform(0, 1, (64, 1, S.obs_dim)).astype(np.float32)\n"
         "export_policy(p, sys.argv[1], observations=(obs, np.ones((64, 1, S.n_actions), bool)))\n"
     )
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    res = subprocess.run([sys.executable, "-c", code, str(out)], cwd=ROOT, env=env, capture_output=True, text=True)
+    res = subprocess.run(
+        [sys.executable, "-c", code, str(out)], cwd=ROOT, env=bench_env(), capture_output=True, text=True
+    )
     return out if res.returncode == 0 and (out / "manifest.json").exists() else None
 
 

@@ -18,7 +18,6 @@ frames it refused after parsing. The deadline a SITL mission allows for a comman
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -26,6 +25,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from bench.flight_process import bench_env, start_flight
 
 ROOT = Path(__file__).resolve().parent.parent
 KEY = bytes(range(1, 33))
@@ -60,10 +61,6 @@ print(sent / (time.perf_counter() - t0))
 """
 
 
-def _env() -> dict[str, str]:
-    return dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-
-
 def _flight(tmp: Path, key_file: Path, admission: bool) -> tuple[subprocess.Popen, int]:
     cfg = tmp / f"flight-{admission}.toml"
     link = "" if admission else "source_rate_hz = 10000000.0\nsource_burst = 1000000\ntotal_rate_hz = 10000000.0\n"
@@ -71,32 +68,8 @@ def _flight(tmp: Path, key_file: Path, admission: bool) -> tuple[subprocess.Pope
         f"[link]\n{link}[housekeeping]\nheartbeat_period_s = 0.5\n"
         '[events]\nbus_min_severity = "CRITICAL"\n[decision]\nlink_timeout_s = 60.0\n'
     )
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "flight",
-            "--rule-policy",
-            "greedy",
-            "--sat-id",
-            "0",
-            "--connect",
-            "udpin:127.0.0.1:0",
-            "--key",
-            str(key_file),
-            "--config",
-            str(cfg),
-        ],
-        cwd=ROOT,
-        env=_env(),
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    line = proc.stderr.readline()
-    if "listening on" not in line:
-        proc.kill()
-        raise RuntimeError(f"flight process did not start: {line}{proc.stderr.read()}")
-    return proc, int(line.strip().rsplit(":", 1)[1])
+    proc, _, port = start_flight(key_file, cfg, "--rule-policy", "greedy")
+    return proc, port
 
 
 def _point(tmp: Path, key_file: Path, rate: float, kind: str, admission: bool, seconds: float) -> dict:
@@ -111,7 +84,7 @@ def _point(tmp: Path, key_file: Path, rate: float, kind: str, admission: bool, s
             flooder = subprocess.Popen(
                 [sys.executable, "-c", _FLOODER, str(port), str(rate), kind, str(seconds + 1.0)],
                 cwd=ROOT,
-                env=_env(),
+                env=bench_env(),
                 stdout=subprocess.PIPE,
                 text=True,
             )
