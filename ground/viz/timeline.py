@@ -63,6 +63,16 @@ class SatelliteMarks:
     safe_fallback: list[float] = field(default_factory=list)  # real time: no command in time, charged
 
 
+def _decision_marks(marks: SatelliteMarks) -> tuple[tuple[list[float], dict], ...]:
+    """(times, marker style) of each kind of decision mark: missed, late, held, safe fallback."""
+    return (
+        (marks.missed, _MISSED),
+        (marks.late, _LATE),
+        (marks.held, _HELD),
+        (marks.safe_fallback, _SAFE_FALLBACK),
+    )
+
+
 def _time(value) -> float:
     try:
         t = float(value)
@@ -157,12 +167,7 @@ def _draw_marks(ax, marks: SatelliteMarks, y0: float, height: float) -> None:
     if marks.faults:
         ft = np.array([f[0] for f in marks.faults]) / 60
         ax.plot(ft, np.full(ft.size, y0 + height * 0.05), "|", color="#c0392b", ms=9, mew=1.2, zorder=5)
-    for times, style in (
-        (marks.missed, _MISSED),
-        (marks.late, _LATE),
-        (marks.held, _HELD),
-        (marks.safe_fallback, _SAFE_FALLBACK),
-    ):
+    for times, style in _decision_marks(marks):
         if times:
             tt = np.array(times) / 60
             ax.plot(
@@ -188,12 +193,7 @@ def _mark_handles(any_marks: SatelliteMarks) -> list:
         names = sorted({f[1] for f in any_marks.faults})
         text = ", ".join(names[:3]) + (" ..." if len(names) > 3 else "")
         handles.append(Line2D([], [], color="#c0392b", marker="|", ls="none", ms=9, label=f"fault event ({text})"))
-    for times, style in (
-        (any_marks.missed, _MISSED),
-        (any_marks.late, _LATE),
-        (any_marks.held, _HELD),
-        (any_marks.safe_fallback, _SAFE_FALLBACK),
-    ):
+    for times, style in _decision_marks(any_marks):
         if times:
             handles.append(Line2D([], [], ls="none", **{k: v for k, v in style.items() if k != "at"}))
     return handles
