@@ -231,12 +231,7 @@ class RotatingJsonLog:
     def _fail(self, exc: OSError) -> None:
         self.write_errors += 1
         self.last_error = f"{self.path}: {exc}"
-        if self._file is not None:
-            try:
-                self._file.close()
-            except OSError:
-                pass
-        self._file = None
+        self.close()
 
     def _rotate(self) -> None:
         assert self._file is not None
