@@ -105,16 +105,11 @@ def _target_fields(k: int, parts: tuple[str, ...]) -> tuple[str, ...]:
 
 
 _WHEELS = ("wheel_speed_fraction_x", "wheel_speed_fraction_y", "wheel_speed_fraction_z")
-_SCALAR_FIELDS = {
-    "battery_fraction",
-    "storage_fraction",
-    *_WHEELS,
-    "station_open",
-    "station_close",
-    "eclipse_start",
-    "eclipse_end",
-    "time_fraction",
-}
+_OWN_STATE = ("battery_fraction", "storage_fraction", *_WHEELS)
+"""The satellite's own state, before the target slots in the eomarl layouts."""
+_WINDOWS_AND_TIME = ("station_open", "station_close", "eclipse_start", "eclipse_end", "time_fraction")
+"""Station and eclipse windows and the episode's time, after the target slots in the eomarl layouts."""
+_SCALAR_FIELDS = {*_OWN_STATE, *_WINDOWS_AND_TIME}
 
 
 def _base_name(name: str, k: int) -> str | None:
@@ -144,17 +139,7 @@ def _slot_spec(k: int, version: int, target_parts: tuple[str, ...], description:
         version=version,
         k=k,
         time_scale_s=5700.0,
-        fields=(
-            "battery_fraction",
-            "storage_fraction",
-            *_WHEELS,
-            *_target_fields(k, target_parts),
-            "station_open",
-            "station_close",
-            "eclipse_start",
-            "eclipse_end",
-            "time_fraction",
-        ),
+        fields=(*_OWN_STATE, *_target_fields(k, target_parts), *_WINDOWS_AND_TIME),
         description=description,
     )
 
