@@ -1,0 +1,148 @@
+"""The compiled step kernels (sim.kernels) give exactly what the array forms of the same models give."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.attitude import (
+    HILL,
+    image_ready_s,
+    interpolate_attitude,
+    momentum_transfer_time_s,
+    peak_slew_rate,
+    pointing_frame,
+    rotation_angle_axis,
+    slew_time_s,
+    time_along_slew_s,
+)
+from sim.kernels import pointing as kp
+from sim.kernels import power as kpw
+from sim.kernels import slew
+from sim.vec3 import cross
+from sim.wheel_power import dither_activity_j, duty_shift_energy_j, kinetic_energy_j, motor_energy_j, path_energy_j
+
+B, N = 16, 4
+
+
+def _dcms(rng) -> np.ndarray:
+    """Random rotation matrices, component-first (3, 3, B, N)."""
+    q = rng.normal(size=(B, N, 3, 3))
+    u, _, vt = np.linalg.svd(q)
+    return np.ascontiguousarray(np.moveaxis(u @ vt, (2, 3), (0, 1)))
+
+
+def test_frames_match_pointing_frame_of_the_boresights():
+    rng = np.random.default_rng(0)
+    r = rng.normal(size=(3, B, N))
+    r /= np.linalg.norm(r, axis=0)
+    v = cross(r, rng.normal(size=(3, B, N)))
+    v /= np.linalg.norm(v, axis=0)
+    sun, ecef = rng.normal(size=(3, B)), rng.normal(size=(3, B, N))
+    ang = rng.uniform(0, 6.3, B)
+    cos_t, sin_t, radius = np.cos(ang), np.sin(ang), np.full(N, 6.9e6)
+    mode = rng.integers(0, 4, (B, N))
+    bore, got = np.empty((3, B, N)), np.empty((3, 3, B, N))
+    kp.boresights(mode, ecef, r, v, sun, cos_t, sin_t, radius, bore)
+    kp.frames(mode, ecef, r, v, sun, cos_t, sin_t, radius, got)
+    assert np.array_equal(got, pointing_frame(bore, np.where(mode == HILL, r, v)))
+    parallel = np.empty((3, 3, B, N))  # reference along the boresight: the fixed-axis fallback
+    kp.frames(np.zeros((B, N), dtype=np.int64), ecef, r, r, sun, cos_t, sin_t, radius, parallel)
+    assert np.array_equal(parallel, pointing_frame(-r * radius, r))
+
+
+def test_slew_attitude_and_wheel_speeds_match_the_array_forms():
+    rng = np.random.default_rng(1)
+    c0, settled = _dcms(rng), _dcms(rng)
+    frac = rng.uniform(-0.2, 1.2, (B, N))
+    h, axis, inertia = rng.normal(size=(3, B, N)), rng.normal(size=(3, B, N)), rng.uniform(50, 150, (N, 3))
+    peak, wheel_inertia = rng.uniform(0, 0.05, (B, N)), rng.uniform(0.1, 0.2, N)
+    t, start, dur = np.zeros(B), -frac * 10.0, np.full((B, N), 10.0)
+    got_frac, trace_m1, length = (np.empty((B, N)) for _ in range(3))
+    kp.slew_progress(settled, c0, t, start, dur, got_frac, trace_m1, length)
+    theta = np.arctan2(length, trace_m1)
+    att, wheel = np.empty((3, 3, B, N)), np.empty((3, B, N))
+    kp.attitude_and_wheels(settled, c0, got_frac, theta, length, h, peak, axis, inertia, wheel_inertia, att, wheel)
+    moving = got_frac < 1.0
+    want = np.where(moving, interpolate_attitude(c0, settled, got_frac), settled)
+    assert np.array_equal(att, want)
+    assert np.array_equal(theta[moving], rotation_angle_axis(c0, settled)[0][moving])
+    rate = np.where(moving, peak * axis, 0.0)
+    want_w = ((att * h[None]).sum(1) - inertia.T[:, None, :] * rate) / wheel_inertia
+    np.testing.assert_allclose(wheel, want_w, rtol=1e-12, atol=1e-12)
+
+
+def test_slew_cores_match_the_array_forms():
+    rng = np.random.default_rng(2)
+    theta = np.concatenate([[0.0, 1e-12], rng.uniform(0, np.pi, 300)])
+    rate, accel, tol, transfer = 0.05, 0.01, 0.01, rng.uniform(0, 200, theta.size)
+    peak, total = peak_slew_rate(theta, rate, accel), slew_time_s(theta, rate, accel)
+    dist = rng.uniform(-0.1, 3.3, theta.size)
+    scalar = np.array(
+        [
+            [
+                slew.slew_time(x, rate, accel),
+                slew.peak_rate(x, rate, accel),
+                slew.time_along(d, x, rate, accel, p, s),
+                slew.image_ready(x, tol, rate, accel, tr, p, s),
+            ]
+            for x, d, p, s, tr in zip(theta, dist, peak, total, transfer, strict=True)
+        ]
+    ).T
+    assert np.array_equal(scalar[0], total) and np.array_equal(scalar[1], peak)
+    assert np.array_equal(scalar[2], time_along_slew_s(dist, theta, rate, accel, peak, total))
+    assert np.array_equal(scalar[3], image_ready_s(theta, tol, rate, accel, transfer, peak, total))
+
+
+def test_momentum_excursion_matches_the_transfer_time():
+    rng = np.random.default_rng(3)
+    h, axis = rng.normal(size=(3, 200)) * 20, rng.normal(size=(3, 200))
+    axis /= np.linalg.norm(axis, axis=0)
+    theta = rng.uniform(0, np.pi, 200)
+    perp, side = h - (axis[0] * h[0] + axis[1] * h[1] + axis[2] * h[2]) * axis, -cross(axis, h)
+    turn = np.arctan2(side, perp)
+    got = np.array(
+        [
+            max(
+                slew.excursion(perp[r, k], side[r, k], theta[k], np.cos(theta[k]), np.sin(theta[k]), turn[r, k])
+                for r in range(3)
+            )
+            for k in range(200)
+        ]
+    )
+    assert np.array_equal(got / 0.2, momentum_transfer_time_s(h, axis, theta, 0.2))
+
+
+def test_wheel_energy_cores_match_the_array_forms():
+    rng = np.random.default_rng(4)
+    w = rng.uniform(-400, 400, (4, 3, 50))
+    jw, e2m = 0.15, 0.5
+    ke = [kinetic_energy_j(k, jw) for k in w]
+    for m2e in (0.0, 0.3, -1.0):
+        path = np.array(
+            [
+                [
+                    slew.stretch_energy(slew.kinetic(w[0, r, k], jw), slew.kinetic(w[1, r, k], jw), e2m, m2e, 0.0)
+                    + slew.stretch_energy(slew.kinetic(w[1, r, k], jw), slew.kinetic(w[2, r, k], jw), e2m, m2e, 0.0)
+                    + slew.stretch_energy(slew.kinetic(w[2, r, k], jw), slew.kinetic(w[3, r, k], jw), e2m, m2e, 0.0)
+                    for k in range(50)
+                ]
+                for r in range(3)
+            ]
+        )
+        assert np.array_equal(path, path_energy_j(list(w), jw, e2m, m2e, per_wheel=True))
+        duty = np.array([[slew.duty_shift(ke[0][r, k], ke[3][r, k], e2m, m2e) for k in range(50)] for r in range(3)])
+        assert np.array_equal(duty, duty_shift_energy_j(ke[0], ke[3], e2m, m2e))
+
+
+def test_tracking_energy_matches_the_array_forms():
+    rng = np.random.default_rng(5)
+    settled, h, ref = _dcms(rng), rng.normal(size=(3, B, N)) * 30, rng.uniform(-300, 300, (3, B, N))
+    dt, jw = rng.uniform(0, 60, B), np.full(N, 0.15)
+    hold_u, hold_a = np.full((N, 3), 0.2), rng.uniform(0, 50, (N, 3))
+    e2m, m2e = np.full(N, 0.5), np.zeros(N)
+    got, ref0 = np.empty((B, N)), ref.copy()
+    kpw.tracking_energy(settled, h, ref, dt, jw, hold_u, hold_a, e2m, m2e, got)
+    w_set = (settled[:, 0] * h[0] + settled[:, 1] * h[1] + settled[:, 2] * h[2]) / jw
+    dither = dither_activity_j(0.5 * (ref0 + w_set), hold_u.T[:, None, :], hold_a.T[:, None, :], dt[:, None])
+    want = motor_energy_j(kinetic_energy_j(ref0, jw), kinetic_energy_j(w_set, jw), e2m, m2e, dither)
+    assert np.array_equal(got, want) and np.array_equal(ref, w_set)
