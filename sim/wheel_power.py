@@ -28,10 +28,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.kernels import slew
+
 
 def kinetic_energy_j(omega: np.ndarray, spin_inertia: np.ndarray | float) -> np.ndarray:
     """Kinetic energy [J] J_s Omega^2 / 2 of each wheel; ``omega`` [rad/s] is (3, *S)."""
-    return 0.5 * np.asarray(spin_inertia) * omega * omega
+    return slew.kinetic_ufunc(omega, spin_inertia)
 
 
 def dither_activity_j(
@@ -43,17 +45,7 @@ def dither_activity_j(
     mean |u| and speed swing A per axis (broadcasting, :mod:`sim.attitude_control`); ``duration_s`` (*S).
     f = |Omega| for |Omega| >= A, (A^2 + Omega^2) / (2 A) below (the speed then crosses zero).
     """
-    w = np.abs(omega)
-    a = np.asarray(amplitude_rad_s)
-    slow = (a * a + w * w) / np.maximum(2.0 * a, 1e-300)
-    return np.asarray(torque_n_m) * np.asarray(duration_s) * np.where(w >= a, w, slow)
-
-
-def _coefficients(e2m: np.ndarray | float, m2e: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-    """Energy per joule gained (1 / e2m) and per joule lost (-m2e, or 1 / e2m when m2e < 0)."""
-    per_gain = 1.0 / np.asarray(e2m, dtype=np.float64)
-    m2e = np.asarray(m2e, dtype=np.float64)
-    return per_gain, np.where(m2e < 0.0, per_gain, -m2e)
+    return slew.dither_ufunc(omega, torque_n_m, amplitude_rad_s, duration_s)
 
 
 def wheel_energy_j(
@@ -69,10 +61,7 @@ def wheel_energy_j(
     monotone stretch). Gains G = (activity + dKE) / 2 cost G / e2m; losses L = (activity - dKE) / 2
     return m2e L (m2e >= 0, 0 for BSK-RL) or cost L / e2m (m2e < 0); activity = max(dither, |dKE|).
     """
-    per_gain, per_loss = _coefficients(e2m, m2e)
-    d = ke_to - ke_from
-    activity = np.maximum(dither_j, np.abs(d))
-    return 0.5 * (activity * (per_gain + per_loss) + d * (per_gain - per_loss))
+    return slew.stretch_energy_ufunc(ke_from, ke_to, e2m, m2e, dither_j)
 
 
 def motor_energy_j(
@@ -83,10 +72,8 @@ def motor_energy_j(
     dither_j: np.ndarray | float = 0.0,
 ) -> np.ndarray:
     """:func:`wheel_energy_j` summed over the three wheels, (*S) [J] (the coefficients are per satellite)."""
-    per_gain, per_loss = _coefficients(e2m, m2e)
     d = ke_to - ke_from
-    activity = np.maximum(dither_j, np.abs(d))
-    return 0.5 * (activity.sum(0) * (per_gain + per_loss) + d.sum(0) * (per_gain - per_loss))
+    return slew.electrical_ufunc(slew.activity_ufunc(d, dither_j).sum(0), d.sum(0), e2m, m2e)
 
 
 def duty_shift_energy_j(
@@ -97,8 +84,7 @@ def duty_shift_energy_j(
     The part of :func:`wheel_energy_j` beyond the cycle's own activity: dKE (1 / e2m + m2e) / 2
     (negative for a wheel that slows down); 0 when braking costs like accelerating (m2e < 0).
     """
-    m2e = np.asarray(m2e)
-    return (ke_to - ke_from) * np.where(m2e < 0.0, 0.0, 0.5 * (1.0 / np.asarray(e2m) + m2e))
+    return slew.duty_shift_ufunc(ke_from, ke_to, e2m, m2e)
 
 
 def path_energy_j(

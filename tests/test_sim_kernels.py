@@ -1,8 +1,10 @@
-"""The compiled step kernels (sim.kernels) give exactly what the array forms of the same models give."""
+"""The compiled step kernels (sim.kernels) against analytic and hand-computed cases of their models, and the
+array functions of sim.attitude / sim.wheel_power (their adapters) against the kernels' loops."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sim.attitude import (
     HILL,
@@ -19,16 +21,41 @@ from sim.kernels import pointing as kp
 from sim.kernels import power as kpw
 from sim.kernels import slew
 from sim.vec3 import cross
-from sim.wheel_power import dither_activity_j, duty_shift_energy_j, kinetic_energy_j, motor_energy_j, path_energy_j
+from sim.wheel_power import (
+    dither_activity_j,
+    duty_shift_energy_j,
+    kinetic_energy_j,
+    motor_energy_j,
+    path_energy_j,
+    wheel_energy_j,
+)
 
 B, N = 16, 4
 
 
 def _dcms(rng) -> np.ndarray:
-    """Random rotation matrices, component-first (3, 3, B, N)."""
+    """Random proper rotation matrices, component-first (3, 3, B, N)."""
     q = rng.normal(size=(B, N, 3, 3))
     u, _, vt = np.linalg.svd(q)
-    return np.ascontiguousarray(np.moveaxis(u @ vt, (2, 3), (0, 1)))
+    c = u @ vt
+    c[..., 2, :] *= np.sign(np.linalg.det(c))[..., None]
+    return np.ascontiguousarray(np.moveaxis(c, (2, 3), (0, 1)))
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    return a / np.linalg.norm(a, axis=0)
+
+
+def _assert_frame(c: np.ndarray, bore: np.ndarray, ref: np.ndarray) -> None:
+    """c is a proper rotation with +z on the boresight and +x toward the reference: x . ref > 0, y . ref = 0."""
+    gram = np.einsum("ik...,jk...->ij...", c, c)
+    np.testing.assert_allclose(
+        np.moveaxis(gram, (0, 1), (-2, -1)), np.broadcast_to(np.eye(3), (B, N, 3, 3)), atol=1e-12
+    )
+    np.testing.assert_allclose(np.linalg.det(np.moveaxis(c, (0, 1), (-2, -1))), 1.0, atol=1e-12)
+    np.testing.assert_allclose(c[2], _unit(bore), atol=1e-12)
+    assert ((c[0] * ref).sum(0) > 0).all()
+    np.testing.assert_allclose((c[1] * ref).sum(0), 0.0, atol=1e-9 * np.abs(ref).max())
 
 
 def test_frames_match_pointing_frame_of_the_boresights():
@@ -112,32 +139,46 @@ def test_momentum_excursion_matches_the_transfer_time():
     assert np.array_equal(got / 0.2, momentum_transfer_time_s(h, axis, theta, 0.2))
 
 
-def test_wheel_energy_cores_match_the_array_forms():
+J = 0.15  # wheel spin inertia [kg m^2]
+
+
+@pytest.mark.parametrize(("m2e", "brake_j"), [(0.0, 0.0), (0.3, -0.3 * 750.0), (-1.0, 750.0 / 0.5)])
+def test_wheel_energy_cores_by_hand(m2e, brake_j):
+    ke = slew.kinetic(100.0, J)  # 0 -> 100 rad/s: 750 J of kinetic energy, 1500 J at e2m = 0.5
+    assert ke == pytest.approx(750.0)
+    assert slew.stretch_energy(0.0, ke, 0.5, m2e, 0.0) == pytest.approx(1500.0)
+    assert slew.stretch_energy(ke, 0.0, 0.5, m2e, 0.0) == pytest.approx(brake_j)
+    # a 100 J limit cycle on top of a 40 J gain: G = 70 J, L = 30 J
+    loss = 30.0 / 0.5 if m2e < 0 else -m2e * 30.0
+    assert slew.stretch_energy(10.0, 50.0, 0.5, m2e, 100.0) == pytest.approx(70.0 / 0.5 + loss)
+    assert slew.duty_shift(10.0, 50.0, 0.5, m2e) == pytest.approx(0.0 if m2e < 0 else 20.0 * (2.0 + m2e))
+    assert slew.dither(-300.0, 0.2, 50.0, 10.0) == pytest.approx(0.2 * 10.0 * 300.0)  # |Omega| >= A
+    assert slew.dither(30.0, 0.2, 50.0, 10.0) == pytest.approx(0.2 * 10.0 * (50.0**2 + 30.0**2) / 100.0)
+    assert slew.dither(0.0, 0.2, 0.0, 10.0) == 0.0
+    knots = [np.array([[0.0], [100.0], [-100.0]]), np.array([[100.0], [0.0], [100.0]])]
+    per_wheel = path_energy_j(knots, J, 0.5, m2e, per_wheel=True)[:, 0]
+    np.testing.assert_allclose(per_wheel, [1500.0, brake_j, 0.0], atol=1e-9)
+
+
+def test_wheel_energy_arrays_are_the_cores_broadcast():
     rng = np.random.default_rng(4)
     w = rng.uniform(-400, 400, (4, 3, 50))
-    jw, e2m = 0.15, 0.5
-    ke = [kinetic_energy_j(k, jw) for k in w]
-    for m2e in (0.0, 0.3, -1.0):
-        path = np.array(
-            [
-                [
-                    slew.stretch_energy(slew.kinetic(w[0, r, k], jw), slew.kinetic(w[1, r, k], jw), e2m, m2e, 0.0)
-                    + slew.stretch_energy(slew.kinetic(w[1, r, k], jw), slew.kinetic(w[2, r, k], jw), e2m, m2e, 0.0)
-                    + slew.stretch_energy(slew.kinetic(w[2, r, k], jw), slew.kinetic(w[3, r, k], jw), e2m, m2e, 0.0)
-                    for k in range(50)
-                ]
-                for r in range(3)
-            ]
-        )
-        assert np.array_equal(path, path_energy_j(list(w), jw, e2m, m2e, per_wheel=True))
-        duty = np.array([[slew.duty_shift(ke[0][r, k], ke[3][r, k], e2m, m2e) for k in range(50)] for r in range(3)])
-        assert np.array_equal(duty, duty_shift_energy_j(ke[0], ke[3], e2m, m2e))
+    e2m, m2e = rng.uniform(0.3, 0.9, 50), rng.uniform(-1, 1, 50)
+    ke = [kinetic_energy_j(k, J) for k in w]
+    dither = dither_activity_j(w[0], 0.2, rng.uniform(0, 300, (3, 1)), rng.uniform(0, 60, 50))
+    per_wheel = wheel_energy_j(ke[0], ke[1], e2m, m2e, dither)
+    for r, k in [(0, 0), (1, 7), (2, 49)]:
+        assert ke[1][r, k] == slew.kinetic(w[1, r, k], J)
+        assert per_wheel[r, k] == slew.stretch_energy(ke[0][r, k], ke[1][r, k], e2m[k], m2e[k], dither[r, k])
+    np.testing.assert_allclose(motor_energy_j(ke[0], ke[1], e2m, m2e, dither), per_wheel.sum(0), rtol=1e-12)
+    shift = duty_shift_energy_j(ke[0], ke[3], e2m, m2e)
+    np.testing.assert_allclose(shift, np.where(m2e < 0, 0.0, (ke[3] - ke[0]) * (1 / e2m + m2e) / 2), rtol=1e-12)
 
 
-def test_tracking_energy_matches_the_array_forms():
+def test_tracking_energy_moves_the_wheels_to_the_settled_speeds_under_the_limit_cycle():
     rng = np.random.default_rng(5)
     settled, h, ref = _dcms(rng), rng.normal(size=(3, B, N)) * 30, rng.uniform(-300, 300, (3, B, N))
-    dt, jw = rng.uniform(0, 60, B), np.full(N, 0.15)
+    dt, jw = rng.uniform(0, 60, B), np.full(N, J)
     hold_u, hold_a = np.full((N, 3), 0.2), rng.uniform(0, 50, (N, 3))
     e2m, m2e = np.full(N, 0.5), np.zeros(N)
     got, ref0 = np.empty((B, N)), ref.copy()
@@ -146,3 +187,9 @@ def test_tracking_energy_matches_the_array_forms():
     dither = dither_activity_j(0.5 * (ref0 + w_set), hold_u.T[:, None, :], hold_a.T[:, None, :], dt[:, None])
     want = motor_energy_j(kinetic_energy_j(ref0, jw), kinetic_energy_j(w_set, jw), e2m, m2e, dither)
     assert np.array_equal(got, want) and np.array_equal(ref, w_set)
+    # by hand, m2e = 0: each wheel pays (max(D, |dKE|) + dKE) / 2 / e2m
+    d_ke = 0.5 * J * (w_set**2 - ref0**2)
+    w = np.abs(0.5 * (ref0 + w_set))
+    a = hold_a.T[:, None, :]
+    d = 0.2 * dt[:, None] * np.where(w >= a, w, (a**2 + w**2) / (2 * a))
+    np.testing.assert_allclose(got, ((np.maximum(d, np.abs(d_ke)) + d_ke) / 2 / 0.5).sum(0), rtol=1e-10)

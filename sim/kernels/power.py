@@ -8,6 +8,7 @@ import numpy as np
 from numba import njit
 
 from sim.kernels.pointing import NADIR, SUN, boresight, vec_at
+from sim.kernels.slew import activity, dither, electrical, kinetic
 from sim.kernels.tasking import DESATURATE
 
 
@@ -74,24 +75,19 @@ def tracking_energy(att_settled, h, wheel_ref, dt, jw, hold_u, hold_a, e2m, m2e,
     for e in range(b):
         for i in range(n):
             g0, g1, g2 = h[0, e, i], h[1, e, i], h[2, e, i]
-            per_gain = 1.0 / e2m[i]
-            per_loss = per_gain if m2e[i] < 0.0 else -m2e[i]
             act_sum, d_sum = 0.0, 0.0
             for r in range(3):
                 w_set = (
                     att_settled[r, 0, e, i] * g0 + att_settled[r, 1, e, i] * g1 + att_settled[r, 2, e, i] * g2
                 ) / jw[i]
                 w_ref = wheel_ref[r, e, i]
-                w = np.abs(0.5 * (w_ref + w_set))
-                a = hold_a[i, r]
-                slow = (a * a + w * w) / np.maximum(2.0 * a, 1e-300)
-                dither = hold_u[i, r] * dt[e] * (w if w >= a else slow)
-                d = 0.5 * jw[i] * w_set * w_set - 0.5 * jw[i] * w_ref * w_ref
-                activity = np.maximum(dither, np.abs(d))
-                act_sum = activity if r == 0 else act_sum + activity
+                held = dither(0.5 * (w_ref + w_set), hold_u[i, r], hold_a[i, r], dt[e])
+                d = kinetic(w_set, jw[i]) - kinetic(w_ref, jw[i])
+                moved = activity(d, held)
+                act_sum = moved if r == 0 else act_sum + moved
                 d_sum = d if r == 0 else d_sum + d
                 wheel_ref[r, e, i] = w_set
-            out[e, i] = 0.5 * (act_sum * (per_gain + per_loss) + d_sum * (per_gain - per_loss))
+            out[e, i] = electrical(act_sum, d_sum, e2m[i], m2e[i])
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,10 +1,18 @@
 """Scalar cores of the eigen-axis slew model of :mod:`sim.attitude` (see there for the model and its
-references) and of the wheel energies of :mod:`sim.wheel_power`, for the compiled step kernels."""
+references) and of the wheel energies of :mod:`sim.wheel_power`: the one implementation of each formula.
+
+The compiled step kernels call the scalar cores; the array functions of :mod:`sim.wheel_power` call
+their ufuncs (``numba.vectorize`` of the same core: numpy broadcasting, one compiled pass, no
+temporaries).
+"""
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, vectorize
+
+_F4 = ["float64(float64, float64, float64, float64)"]
+_F5 = ["float64(float64, float64, float64, float64, float64)"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -75,14 +83,38 @@ def kinetic(omega, spin_inertia):
 
 
 @njit(cache=True, error_model="numpy")
-def stretch_energy(ke_from, ke_to, e2m, m2e, dither):
-    """Electrical energy [J] of one wheel's stretch between two kinetic energies under a limit cycle of
-    activity ``dither`` [J] (:func:`sim.wheel_power.wheel_energy_j`)."""
+def dither(omega, torque, amplitude, duration):
+    """Kinetic energy [J] the holding limit cycle (mean torque ``torque`` [N m], speed swing ``amplitude``
+    [rad/s]) moves both ways in one wheel of mean speed ``omega`` [rad/s] over ``duration`` [s]
+    (:func:`sim.wheel_power.dither_activity_j`)."""
+    w = np.abs(omega)
+    slow = (amplitude * amplitude + w * w) / np.maximum(2.0 * amplitude, 1e-300)
+    return torque * duration * (w if w >= amplitude else slow)
+
+
+@njit(cache=True, error_model="numpy")
+def activity(d, dither_j):
+    """Kinetic energy [J] a wheel moves both ways in a stretch of net change ``d`` [J] under a limit cycle
+    of activity ``dither_j`` [J]: max(dither, |dKE|) (:func:`sim.wheel_power.wheel_energy_j`)."""
+    return np.maximum(dither_j, np.abs(d))
+
+
+@njit(cache=True, error_model="numpy")
+def electrical(moved, d, e2m, m2e):
+    """Electrical energy [J] of moving ``moved`` [J] of kinetic energy both ways with net change ``d`` [J]:
+    gains (moved + d) / 2 cost 1 / e2m per joule, losses (moved - d) / 2 return m2e (m2e >= 0) or cost
+    1 / e2m (m2e < 0) (:func:`sim.wheel_power.wheel_energy_j`)."""
     per_gain = 1.0 / e2m
     per_loss = per_gain if m2e < 0.0 else -m2e
+    return 0.5 * (moved * (per_gain + per_loss) + d * (per_gain - per_loss))
+
+
+@njit(cache=True, error_model="numpy")
+def stretch_energy(ke_from, ke_to, e2m, m2e, dither_j):
+    """Electrical energy [J] of one wheel's stretch between two kinetic energies under a limit cycle of
+    activity ``dither_j`` [J] (:func:`sim.wheel_power.wheel_energy_j`)."""
     d = ke_to - ke_from
-    activity = np.maximum(dither, np.abs(d))
-    return 0.5 * (activity * (per_gain + per_loss) + d * (per_gain - per_loss))
+    return electrical(activity(d, dither_j), d, e2m, m2e)
 
 
 @njit(cache=True, error_model="numpy")
@@ -90,3 +122,42 @@ def duty_shift(ke_from, ke_to, e2m, m2e):
     """Energy [J] of a net kinetic-energy change made inside the limit cycle
     (:func:`sim.wheel_power.duty_shift_energy_j`)."""
     return (ke_to - ke_from) * (0.0 if m2e < 0.0 else 0.5 * (1.0 / e2m + m2e))
+
+
+# The ufuncs of the cores for the array functions (a wrapper each: a cache entry of its own).
+
+
+@vectorize(["float64(float64, float64)"], cache=True)
+def kinetic_ufunc(omega, spin_inertia):
+    """:func:`kinetic` elementwise (:func:`sim.wheel_power.kinetic_energy_j`)."""
+    return kinetic(omega, spin_inertia)
+
+
+@vectorize(_F4, cache=True)
+def dither_ufunc(omega, torque, amplitude, duration):
+    """:func:`dither` elementwise (:func:`sim.wheel_power.dither_activity_j`)."""
+    return dither(omega, torque, amplitude, duration)
+
+
+@vectorize(["float64(float64, float64)"], cache=True)
+def activity_ufunc(d, dither_j):
+    """:func:`activity` elementwise (:func:`sim.wheel_power.motor_energy_j`)."""
+    return activity(d, dither_j)
+
+
+@vectorize(_F4, cache=True)
+def electrical_ufunc(moved, d, e2m, m2e):
+    """:func:`electrical` elementwise (:func:`sim.wheel_power.motor_energy_j`)."""
+    return electrical(moved, d, e2m, m2e)
+
+
+@vectorize(_F5, cache=True)
+def stretch_energy_ufunc(ke_from, ke_to, e2m, m2e, dither_j):
+    """:func:`stretch_energy` elementwise (:func:`sim.wheel_power.wheel_energy_j`)."""
+    return stretch_energy(ke_from, ke_to, e2m, m2e, dither_j)
+
+
+@vectorize(_F4, cache=True)
+def duty_shift_ufunc(ke_from, ke_to, e2m, m2e):
+    """:func:`duty_shift` elementwise (:func:`sim.wheel_power.duty_shift_energy_j`)."""
+    return duty_shift(ke_from, ke_to, e2m, m2e)
