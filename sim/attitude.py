@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.kernels import slew
 from sim.vec3 import cross, dot, matvec, norm, normalize, rmatvec, select, stack3
 
 NADIR, TARGET, SUN, HILL = 0, 1, 2, 3
@@ -91,10 +92,9 @@ def interpolate_attitude(c_from: np.ndarray, c_to: np.ndarray, fraction: np.ndar
 
 
 def slew_time_s(theta: np.ndarray, max_rate: float | np.ndarray, max_accel: float | np.ndarray) -> np.ndarray:
-    """Rest-to-rest slew time [s] for angle ``theta`` [rad], bang-coast-bang profile."""
-    theta = np.maximum(theta, 0.0)
-    triangular = theta <= max_rate**2 / max_accel
-    return np.where(triangular, 2.0 * np.sqrt(theta / max_accel), theta / max_rate + max_rate / max_accel)
+    """Rest-to-rest slew time [s] for angle ``theta`` [rad], bang-coast-bang profile
+    (:func:`sim.kernels.slew.slew_time` elementwise)."""
+    return slew.slew_time_ufunc(theta, max_rate, max_accel)
 
 
 def momentum_transfer_time_s(
@@ -114,22 +114,10 @@ def momentum_transfer_time_s(
     par = dot(axis, h_from) * axis
     perp = h_from - par
     side = -cross(axis, h_from)
-    start, end = perp, np.cos(theta) * perp + np.sin(theta) * side
-    variation = np.abs(end - start)
-    # turning points of q cos + r sin: peak and peak + pi, each reduced to [0, 2 pi); only the few inside
-    # (0, theta) are evaluated (the same operations per element as evaluating them all)
-    two_pi = 2.0 * np.pi
-    peak = np.arctan2(side, perp)
-    peak = np.where(peak < 0.0, peak + two_pi, peak + 0.0)  # == peak % 2 pi for peak in [-pi, pi]
-    opposite = peak + np.pi
-    opposite = np.where(opposite >= two_pi, opposite - two_pi, opposite)  # exact (Sterbenz): == % 2 pi
-    flat = variation.reshape(-1)
-    for turn in (peak, opposite):
-        idx = np.flatnonzero((turn > 0.0) & (turn < theta))
-        if idx.size:
-            phi = turn.reshape(-1)[idx]
-            mid = np.cos(phi) * perp.reshape(-1)[idx] + np.sin(phi) * side.reshape(-1)[idx]
-            flat[idx] = np.abs(mid - start.reshape(-1)[idx]) + np.abs(end.reshape(-1)[idx] - mid)
+    # each component's excursion (sim.kernels.slew.excursion) at its turning point atan2(side, perp),
+    # numpy's arctan2 (sim.kernels)
+    turn = np.arctan2(side, perp)
+    variation = slew.excursion_ufunc(perp, side, theta, np.cos(theta), np.sin(theta), turn)
     return variation.max(0) / np.asarray(torque_limit)
 
 
@@ -168,16 +156,9 @@ def time_along_slew_s(
     braking over the last d_a: t = sqrt(2 s / alpha), t_a + (s - d_a) / w_p, or T - sqrt(2 (theta - s) / alpha).
     ``peak_rate`` / ``total_s``: :func:`peak_slew_rate` and :func:`slew_time_s` of theta where the caller has them.
     """
-    theta = np.maximum(theta, 0.0)
-    s = np.minimum(np.maximum(distance, 0.0), theta)
     peak = peak_slew_rate(theta, max_rate, max_accel) if peak_rate is None else peak_rate
-    t_acc = peak / max_accel
-    d_acc = 0.5 * peak * t_acc
-    accelerating = np.sqrt(2.0 * s / max_accel)
-    coasting = t_acc + (s - d_acc) / np.maximum(peak, 1e-300)
     total = slew_time_s(theta, max_rate, max_accel) if total_s is None else total_s
-    braking = total - np.sqrt(2.0 * np.maximum(theta - s, 0.0) / max_accel)
-    return np.where(s <= d_acc, accelerating, np.where(s <= theta - d_acc, coasting, braking))
+    return slew.time_along_ufunc(distance, theta, max_rate, max_accel, peak, total)
 
 
 def image_ready_s(
@@ -198,17 +179,15 @@ def image_ready_s(
     0 when theta is already inside the tolerance. ``peak_rate`` / ``total_s``: the bang-coast-bang peak rate
     and time of theta >= 0 where the caller has them (:func:`time_along_slew_s`).
     """
-    beyond = theta - tolerance
-    along = np.maximum(
-        time_along_slew_s(beyond, theta, max_rate, max_accel, peak_rate, total_s),
-        transfer_s * beyond / np.maximum(theta, 1e-300),
-    )
-    return np.where(beyond > 0, along, 0.0)
+    peak = peak_slew_rate(theta, max_rate, max_accel) if peak_rate is None else peak_rate
+    total = slew_time_s(theta, max_rate, max_accel) if total_s is None else total_s
+    return slew.image_ready_ufunc(theta, tolerance, max_rate, max_accel, transfer_s, peak, total)
 
 
 def peak_slew_rate(theta: np.ndarray, max_rate: float | np.ndarray, max_accel: float | np.ndarray) -> np.ndarray:
-    """Peak body rate [rad/s] reached in the slew."""
-    return np.minimum(max_rate, np.sqrt(np.maximum(theta, 0.0) * max_accel))
+    """Peak body rate [rad/s] reached in the slew, min(w, sqrt(theta alpha))
+    (:func:`sim.kernels.slew.peak_rate` elementwise)."""
+    return slew.peak_rate_ufunc(theta, max_rate, max_accel)
 
 
 def wheel_speeds(

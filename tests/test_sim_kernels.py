@@ -98,32 +98,48 @@ def test_slew_attitude_and_wheel_speeds_match_the_array_forms():
     np.testing.assert_allclose(wheel, want_w, rtol=1e-12, atol=1e-12)
 
 
-def test_slew_cores_match_the_array_forms():
+def test_slew_cores_follow_the_bang_coast_bang_profile():
     rng = np.random.default_rng(2)
-    theta = np.concatenate([[0.0, 1e-12], rng.uniform(0, np.pi, 300)])
-    rate, accel, tol, transfer = 0.05, 0.01, 0.01, rng.uniform(0, 200, theta.size)
+    theta = np.concatenate([[0.0, 1e-12, 0.25, 0.2501], rng.uniform(0, np.pi, 300)])
+    rate, accel = 0.05, 0.01  # triangular up to w^2 / alpha = 0.25 rad
     peak, total = peak_slew_rate(theta, rate, accel), slew_time_s(theta, rate, accel)
-    dist = rng.uniform(-0.1, 3.3, theta.size)
-    scalar = np.array(
+    tri = theta <= rate**2 / accel
+    np.testing.assert_allclose(peak, np.where(tri, np.sqrt(theta * accel), rate), rtol=1e-15)
+    np.testing.assert_allclose(total[tri], 2.0 * peak[tri] / accel, rtol=1e-12)  # theta = alpha (T / 2)^2
+    np.testing.assert_allclose(theta, peak * (total - peak / accel), rtol=1e-12, atol=1e-18)  # area under w(t)
+    assert slew.slew_time(0.25, rate, accel) == pytest.approx(10.0) and slew.slew_time(1.25, rate, accel) == 30.0
+    # the time along the slew inverts the distance covered at time t of the profile
+    t = rng.uniform(0, 1, theta.size) * total
+    t_a = peak / accel
+    dist = np.where(
+        t < t_a,
+        0.5 * accel * t**2,
+        np.where(t < total - t_a, 0.5 * peak * t_a + peak * (t - t_a), theta - 0.5 * accel * (total - t) ** 2),
+    )
+    along = time_along_slew_s(dist, theta, rate, accel, peak, total)
+    np.testing.assert_allclose(along[theta > 1e-6], t[theta > 1e-6], rtol=1e-6, atol=1e-6)
+    assert np.array_equal(
+        along,
         [
-            [
-                slew.slew_time(x, rate, accel),
-                slew.peak_rate(x, rate, accel),
-                slew.time_along(d, x, rate, accel, p, s),
-                slew.image_ready(x, tol, rate, accel, tr, p, s),
-            ]
-            for x, d, p, s, tr in zip(theta, dist, peak, total, transfer, strict=True)
-        ]
-    ).T
-    assert np.array_equal(scalar[0], total) and np.array_equal(scalar[1], peak)
-    assert np.array_equal(scalar[2], time_along_slew_s(dist, theta, rate, accel, peak, total))
-    assert np.array_equal(scalar[3], image_ready_s(theta, tol, rate, accel, transfer, peak, total))
+            slew.time_along(*a)
+            for a in zip(dist, theta, [rate] * theta.size, [accel] * theta.size, peak, total, strict=True)
+        ],
+    )
+    assert np.array_equal(time_along_slew_s(theta, theta, rate, accel), total)
+    assert time_along_slew_s(np.array([-1.0]), np.array([1.0]), rate, accel)[0] == 0.0
+    # the image comes once theta - tolerance is turned, or that fraction of a longer momentum-limited slew
+    tol, transfer = 0.01, rng.uniform(0, 200, theta.size)
+    ready = image_ready_s(theta, tol, rate, accel, transfer, peak, total)
+    beyond = theta - tol
+    want = np.maximum(time_along_slew_s(beyond, theta, rate, accel), transfer * beyond / np.maximum(theta, 1e-300))
+    assert np.array_equal(ready, np.where(beyond > 0, want, 0.0))
+    assert slew.image_ready(0.005, tol, rate, accel, 100.0, 0.0, 0.0) == 0.0
+    assert slew.image_ready(1.01, tol, rate, accel, 1000.0, rate, 30.2) == pytest.approx(1000.0 / 1.01)
 
 
-def test_momentum_excursion_matches_the_transfer_time():
+def test_momentum_excursion_is_the_total_variation_of_each_wheel_component():
     rng = np.random.default_rng(3)
-    h, axis = rng.normal(size=(3, 200)) * 20, rng.normal(size=(3, 200))
-    axis /= np.linalg.norm(axis, axis=0)
+    h, axis = rng.normal(size=(3, 200)) * 20, _unit(rng.normal(size=(3, 200)))
     theta = rng.uniform(0, np.pi, 200)
     perp, side = h - (axis[0] * h[0] + axis[1] * h[1] + axis[2] * h[2]) * axis, -cross(axis, h)
     turn = np.arctan2(side, perp)
@@ -136,7 +152,12 @@ def test_momentum_excursion_matches_the_transfer_time():
             for k in range(200)
         ]
     )
+    phi = np.linspace(0.0, 1.0, 20001)[:, None] * theta  # the body components sampled along the slew
+    path = np.cos(phi)[:, None] * perp + np.sin(phi)[:, None] * side
+    sampled = np.abs(np.diff(path, axis=0)).sum(0).max(0)
+    np.testing.assert_allclose(got, sampled, rtol=1e-6)
     assert np.array_equal(got / 0.2, momentum_transfer_time_s(h, axis, theta, 0.2))
+    assert momentum_transfer_time_s(np.zeros((3, 1)), axis[:, :1], theta[:1], 0.2)[0] == 0.0
 
 
 J = 0.15  # wheel spin inertia [kg m^2]

@@ -1,9 +1,9 @@
 """Scalar cores of the eigen-axis slew model of :mod:`sim.attitude` (see there for the model and its
 references) and of the wheel energies of :mod:`sim.wheel_power`: the one implementation of each formula.
 
-The compiled step kernels call the scalar cores; the array functions of :mod:`sim.wheel_power` call
-their ufuncs (``numba.vectorize`` of the same core: numpy broadcasting, one compiled pass, no
-temporaries).
+The compiled step kernels call the scalar cores; the array functions of :mod:`sim.attitude` and
+:mod:`sim.wheel_power` call their ufuncs (``numba.vectorize`` of the same core: numpy broadcasting, one
+compiled pass, no temporaries).
 """
 
 from __future__ import annotations
@@ -11,8 +11,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, vectorize
 
+_F3 = ["float64(float64, float64, float64)"]
 _F4 = ["float64(float64, float64, float64, float64)"]
 _F5 = ["float64(float64, float64, float64, float64, float64)"]
+_F6 = ["float64(float64, float64, float64, float64, float64, float64)"]
+_F7 = ["float64(float64, float64, float64, float64, float64, float64, float64)"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -125,6 +128,36 @@ def duty_shift(ke_from, ke_to, e2m, m2e):
 
 
 # The ufuncs of the cores for the array functions (a wrapper each: a cache entry of its own).
+
+
+@vectorize(_F3, cache=True)
+def slew_time_ufunc(theta, max_rate, max_accel):
+    """:func:`slew_time` elementwise (:func:`sim.attitude.slew_time_s`)."""
+    return slew_time(theta, max_rate, max_accel)
+
+
+@vectorize(_F3, cache=True)
+def peak_rate_ufunc(theta, max_rate, max_accel):
+    """:func:`peak_rate` elementwise (:func:`sim.attitude.peak_slew_rate`)."""
+    return peak_rate(theta, max_rate, max_accel)
+
+
+@vectorize(_F6, cache=True)
+def time_along_ufunc(distance, theta, max_rate, max_accel, peak, total):
+    """:func:`time_along` elementwise (:func:`sim.attitude.time_along_slew_s`)."""
+    return time_along(distance, theta, max_rate, max_accel, peak, total)
+
+
+@vectorize(_F7, cache=True)
+def image_ready_ufunc(theta, tolerance, max_rate, max_accel, transfer, peak, total):
+    """:func:`image_ready` elementwise (:func:`sim.attitude.image_ready_s`)."""
+    return image_ready(theta, tolerance, max_rate, max_accel, transfer, peak, total)
+
+
+@vectorize(_F6, cache=True)
+def excursion_ufunc(perp, side, theta, cos_theta, sin_theta, turn):
+    """:func:`excursion` elementwise (:func:`sim.attitude.momentum_transfer_time_s`)."""
+    return excursion(perp, side, theta, cos_theta, sin_theta, turn)
 
 
 @vectorize(["float64(float64, float64)"], cache=True)
