@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.kernels import pointing as kp
 from sim.kernels import slew
-from sim.vec3 import cross, dot, matvec, norm, normalize, rmatvec, select, stack3
+from sim.vec3 import cross, dot, matvec, norm
 
 NADIR, TARGET, SUN, HILL = 0, 1, 2, 3
 """Pointing modes: boresight to nadir (the initial attitude), to a ground target, away from the Sun
@@ -33,29 +34,13 @@ BSK-RL's downlink attitude (``fsw.BasicFSWModel.NadirPointTask``, Basilisk's ``h
 def pointing_frame(boresight: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """DCM body <- inertial with +z along ``boresight`` and +x toward ``reference``, (3, 3, *S).
 
-    Falls back to a fixed inertial axis when the two are (nearly) parallel.
+    Falls back to a fixed inertial axis when the two are (nearly) parallel (:func:`sim.kernels.pointing.frame`
+    per column, the two broadcast against each other).
     """
-    z = normalize(boresight)
-    ref = reference - dot(reference, z) * z
-    length = norm(ref)
-    small = length < 1e-6
-    x = ref / np.maximum(length, 1e-300)
-    if small.any():  # rare: reference along the boresight
-        use_x = np.abs(z[0]) < 0.9
-        alt = np.stack([use_x, ~use_x, np.zeros_like(use_x)]).astype(np.float64)
-        alt = alt - dot(alt, z) * z
-        x = np.where(small, normalize(alt), x)
-    return stack3(x, cross(z, x), z)
-
-
-def _antisymmetric_part(c_from: np.ndarray, c_to: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Trace and axial vector of R = C2 C1^T, R_ij = C2[i] . C1[j]: (tr R, (R23-R32, R31-R13, R12-R21))."""
-
-    def rel(i, j):
-        return dot(c_to[i], c_from[j])
-
-    trace = rel(0, 0) + rel(1, 1) + rel(2, 2)
-    return trace, stack3(rel(1, 2) - rel(2, 1), rel(2, 0) - rel(0, 2), rel(0, 1) - rel(1, 0))
+    batch = np.broadcast_shapes(np.shape(boresight)[1:], np.shape(reference)[1:])
+    out = np.empty((3, 3, *batch))
+    kp.frame_columns(_flat(boresight, (3,), batch), _flat(reference, (3,), batch), out.reshape(3, 3, -1))
+    return out
 
 
 def rotation_angle_axis(c_from: np.ndarray, c_to: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -64,10 +49,22 @@ def rotation_angle_axis(c_from: np.ndarray, c_to: np.ndarray) -> tuple[np.ndarra
     theta = atan2(|v|, tr R - 1) with |v| = 2 sin(theta) and tr R - 1 = 2 cos(theta) (Schaub &
     Junkins Eq. 3.33): accurate near 0, where acos((tr R - 1) / 2) has ~1e-8 rad of rounding noise
     (which would make a satellite already on its pointing "slew" by noise).
+    Trace and axial vector (R23 - R32, R31 - R13, R12 - R21) of R = C2 C1^T from
+    :func:`sim.kernels.pointing.relative_rotation` per column; numpy's arctan2 (:mod:`sim.kernels`).
     """
-    trace, v = _antisymmetric_part(c_from, c_to)
+    batch = np.broadcast_shapes(np.shape(c_from)[2:], np.shape(c_to)[2:])
+    trace_m1, v = np.empty(batch), np.empty((3, *batch))
+    kp.rotation_columns(
+        _flat(c_from, (3, 3), batch), _flat(c_to, (3, 3), batch), trace_m1.reshape(-1), v.reshape(3, -1)
+    )
     length = norm(v)
-    return np.arctan2(length, trace - 1.0), v / np.maximum(length, 1e-300)
+    return np.arctan2(length, trace_m1), v / np.maximum(length, 1e-300)
+
+
+def _flat(a: np.ndarray, components: tuple[int, ...], batch: tuple[int, ...]) -> np.ndarray:
+    """``a`` broadcast to (*components, *batch) as a contiguous float64 array (*components, prod(batch))."""
+    full = np.broadcast_to(np.asarray(a, dtype=np.float64), (*components, *batch))
+    return np.ascontiguousarray(full.reshape(*components, -1))
 
 
 def interpolate_attitude(c_from: np.ndarray, c_to: np.ndarray, fraction: np.ndarray) -> np.ndarray:
@@ -75,20 +72,21 @@ def interpolate_attitude(c_from: np.ndarray, c_to: np.ndarray, fraction: np.ndar
 
     The partial rotation through phi about the unit axis a is
     R(phi) = cos(phi) I + (1 - cos(phi)) a a^T - sin(phi) [a x] (Schaub & Junkins Eq. 3.60);
-    the result is R(phi) C_from, formed row by row.
+    the result is R(phi) C_from (:func:`sim.kernels.pointing.partial_rotation` per column), c_to from
+    fraction 1 on and c_from for a rotation below 1e-9 rad.
     """
     theta, a = rotation_angle_axis(c_from, c_to)
-    phi = np.minimum(np.maximum(fraction, 0.0), 1.0) * theta
-    cos_p, sin_p = np.cos(phi), np.sin(phi)
-    a_c = rmatvec(c_from, a)  # a^T C_from: a row vector
-    cross_rows = stack3(  # rows of [a x] C_from
-        a[1] * c_from[2] - a[2] * c_from[1],
-        a[2] * c_from[0] - a[0] * c_from[2],
-        a[0] * c_from[1] - a[1] * c_from[0],
+    batch = np.broadcast_shapes(theta.shape, np.shape(fraction))
+    out = np.empty((3, 3, *batch))
+    kp.interpolate_columns(
+        _flat(c_from, (3, 3), batch),
+        _flat(c_to, (3, 3), batch),
+        _flat(fraction, (), batch),
+        _flat(theta, (), batch),
+        _flat(a, (3,), batch),
+        out.reshape(3, 3, -1),
     )
-    step = cos_p * c_from + (1.0 - cos_p) * a[:, None] * a_c[None] - sin_p * cross_rows
-    at_end = fraction >= 1.0
-    return select(at_end, c_to, select(theta < 1e-9, c_from, step))
+    return out
 
 
 def slew_time_s(theta: np.ndarray, max_rate: float | np.ndarray, max_accel: float | np.ndarray) -> np.ndarray:

@@ -58,12 +58,10 @@ def _assert_frame(c: np.ndarray, bore: np.ndarray, ref: np.ndarray) -> None:
     np.testing.assert_allclose((c[1] * ref).sum(0), 0.0, atol=1e-9 * np.abs(ref).max())
 
 
-def test_frames_match_pointing_frame_of_the_boresights():
+def test_frames_are_the_pointing_frames_of_the_modes():
     rng = np.random.default_rng(0)
-    r = rng.normal(size=(3, B, N))
-    r /= np.linalg.norm(r, axis=0)
-    v = cross(r, rng.normal(size=(3, B, N)))
-    v /= np.linalg.norm(v, axis=0)
+    r = _unit(rng.normal(size=(3, B, N)))
+    v = _unit(cross(r, rng.normal(size=(3, B, N))))
     sun, ecef = rng.normal(size=(3, B)), rng.normal(size=(3, B, N))
     ang = rng.uniform(0, 6.3, B)
     cos_t, sin_t, radius = np.cos(ang), np.sin(ang), np.full(N, 6.9e6)
@@ -71,13 +69,23 @@ def test_frames_match_pointing_frame_of_the_boresights():
     bore, got = np.empty((3, B, N)), np.empty((3, 3, B, N))
     kp.boresights(mode, ecef, r, v, sun, cos_t, sin_t, radius, bore)
     kp.frames(mode, ecef, r, v, sun, cos_t, sin_t, radius, got)
-    assert np.array_equal(got, pointing_frame(bore, np.where(mode == HILL, r, v)))
-    parallel = np.empty((3, 3, B, N))  # reference along the boresight: the fixed-axis fallback
+    ref = np.where(mode == HILL, r, v)
+    _assert_frame(got, bore, ref)
+    assert np.array_equal(got, pointing_frame(bore, ref))  # the array form is the kernel's, broadcast
+    nadir = np.empty((3, 3, B, N))  # nadir with the velocity reference: rows (v, -r x v, -r)
+    kp.frames(np.zeros((B, N), dtype=np.int64), ecef, r, v, sun, cos_t, sin_t, radius, nadir)
+    np.testing.assert_allclose(nadir, np.stack([v, cross(-r, v), -r]), atol=1e-12)
+    hill = np.empty((3, 3, B, N))  # Hill frame: rows (r, v, r x v)
+    kp.frames(np.full((B, N), HILL), ecef, r, v, sun, cos_t, sin_t, radius, hill)
+    np.testing.assert_allclose(hill, np.stack([r, v, cross(r, v)]), atol=1e-12)
+    parallel = np.empty((3, 3, B, N))  # reference along the boresight: x toward the fixed axis e_x or e_y
     kp.frames(np.zeros((B, N), dtype=np.int64), ecef, r, r, sun, cos_t, sin_t, radius, parallel)
-    assert np.array_equal(parallel, pointing_frame(-r * radius, r))
+    axis = np.where(np.abs(r[0]) < 0.9, np.array([1.0, 0, 0])[:, None, None], np.array([0, 1.0, 0])[:, None, None])
+    _assert_frame(parallel, -r, axis)
+    assert np.array_equal(pointing_frame(-r * radius, r), parallel)
 
 
-def test_slew_attitude_and_wheel_speeds_match_the_array_forms():
+def test_slew_attitude_turns_about_the_eigen_axis_and_the_wheels_hold_c_h_minus_i_omega():
     rng = np.random.default_rng(1)
     c0, settled = _dcms(rng), _dcms(rng)
     frac = rng.uniform(-0.2, 1.2, (B, N))
@@ -90,9 +98,22 @@ def test_slew_attitude_and_wheel_speeds_match_the_array_forms():
     att, wheel = np.empty((3, 3, B, N)), np.empty((3, B, N))
     kp.attitude_and_wheels(settled, c0, got_frac, theta, length, h, peak, axis, inertia, wheel_inertia, att, wheel)
     moving = got_frac < 1.0
-    want = np.where(moving, interpolate_attitude(c0, settled, got_frac), settled)
-    assert np.array_equal(att, want)
-    assert np.array_equal(theta[moving], rotation_angle_axis(c0, settled)[0][moving])
+    np.testing.assert_allclose(got_frac, frac, rtol=1e-12)
+    assert np.array_equal(att[:, :, ~moving], settled[:, :, ~moving])
+    assert np.array_equal(att[:, :, got_frac <= 0], c0[:, :, got_frac <= 0])
+    # the geodesic: fraction f of the way is f theta from the start and (1 - f) theta from the end
+    full = np.arccos(np.clip((np.einsum("ik...,ik...->...", settled, c0) - 1) / 2, -1, 1))
+    from_start = np.arccos(np.clip((np.einsum("ik...,ik...->...", att, c0) - 1) / 2, -1, 1))
+    to_end = np.arccos(np.clip((np.einsum("ik...,ik...->...", settled, att) - 1) / 2, -1, 1))
+    f = np.clip(got_frac, 0, 1)
+    np.testing.assert_allclose(theta[moving], full[moving], atol=1e-7)
+    np.testing.assert_allclose(from_start[moving], (f * full)[moving], atol=1e-7)
+    np.testing.assert_allclose(to_end[moving], ((1 - f) * full)[moving], atol=1e-7)
+    angle, eigen_axis = rotation_angle_axis(c0, settled)
+    assert np.array_equal(theta[moving], angle[moving])
+    whole = kp.partial_rotation(tuple(c0[:, :, 0, 0].reshape(-1)), *eigen_axis[:, 0, 0], 1.0, angle[0, 0])
+    np.testing.assert_allclose(np.reshape(whole, (3, 3)), settled[:, :, 0, 0], atol=1e-12)  # the whole turn
+    assert np.array_equal(att[:, :, moving], interpolate_attitude(c0, settled, got_frac)[:, :, moving])
     rate = np.where(moving, peak * axis, 0.0)
     want_w = ((att * h[None]).sum(1) - inertia.T[:, None, :] * rate) / wheel_inertia
     np.testing.assert_allclose(wheel, want_w, rtol=1e-12, atol=1e-12)

@@ -103,6 +103,31 @@ def put_dcm(c, e, i, m):
 
 
 @njit(cache=True, error_model="numpy")
+def partial_rotation(c, a0, a1, a2, fraction, theta):
+    """R(phi) C (9-tuple, rows) for the DCM ``c`` (9-tuple) turned through phi = ``fraction`` (clipped to
+    [0, 1]) x ``theta`` [rad] about the unit axis (a0, a1, a2):
+    R(phi) = cos(phi) I + (1 - cos(phi)) a a^T - sin(phi) [a x] (Schaub & Junkins Eq. 3.60), formed
+    column by column from C (:func:`sim.attitude.interpolate_attitude`)."""
+    phi = np.minimum(np.maximum(fraction, 0.0), 1.0) * theta
+    cp, sp = np.cos(phi), np.sin(phi)
+    x0, x1, x2 = _rotated_column(c[0], c[3], c[6], a0, a1, a2, cp, sp)
+    y0, y1, y2 = _rotated_column(c[1], c[4], c[7], a0, a1, a2, cp, sp)
+    z0, z1, z2 = _rotated_column(c[2], c[5], c[8], a0, a1, a2, cp, sp)
+    return x0, y0, z0, x1, y1, z1, x2, y2, z2
+
+
+@njit(cache=True, error_model="numpy")
+def _rotated_column(r0, r1, r2, a0, a1, a2, cp, sp):
+    """One column (r0, r1, r2) of C turned by R(phi) (cosine ``cp``, sine ``sp``; :func:`partial_rotation`)."""
+    ac = r0 * a0 + r1 * a1 + r2 * a2
+    return (
+        cp * r0 + (1.0 - cp) * a0 * ac - sp * (a1 * r2 - a2 * r1),
+        cp * r1 + (1.0 - cp) * a1 * ac - sp * (a2 * r0 - a0 * r2),
+        cp * r2 + (1.0 - cp) * a2 * ac - sp * (a0 * r1 - a1 * r0),
+    )
+
+
+@njit(cache=True, error_model="numpy")
 def frames(mode, ecef, r_hat, v_hat, sun, cos_t, sin_t, radius, out):
     """Pointing DCMs (3, 3, B, N) of every satellite's ``mode`` (B, N) into ``out``; ``sun`` (3, B),
     ``cos_t``/``sin_t`` (B,) of the Earth rotation angle, ``radius`` (N,) [m]."""
@@ -151,15 +176,7 @@ def attitude_and_wheels(settled, c0, frac, theta, length, h, rate_peak, axis, in
                 c = dcm_at(c0, e, i)
                 _, vx, vy, vz = relative_rotation(c, dcm_at(settled, e, i))
                 m = np.maximum(length[e, i], 1e-300)
-                a0, a1, a2 = vx / m, vy / m, vz / m
-                phi = np.minimum(np.maximum(f, 0.0), 1.0) * theta[e, i]
-                cp, sp = np.cos(phi), np.sin(phi)
-                for col in range(3):
-                    r0, r1, r2 = c[col], c[3 + col], c[6 + col]
-                    ac = r0 * a0 + r1 * a1 + r2 * a2
-                    att[0, col, e, i] = cp * r0 + (1.0 - cp) * a0 * ac - sp * (a1 * r2 - a2 * r1)
-                    att[1, col, e, i] = cp * r1 + (1.0 - cp) * a1 * ac - sp * (a2 * r0 - a0 * r2)
-                    att[2, col, e, i] = cp * r2 + (1.0 - cp) * a2 * ac - sp * (a0 * r1 - a1 * r0)
+                put_dcm(att, e, i, partial_rotation(c, vx / m, vy / m, vz / m, f, theta[e, i]))
             else:
                 put_dcm(att, e, i, dcm_at(c0 if moving else settled, e, i))
             h0, h1, h2 = h[0, e, i], h[1, e, i], h[2, e, i]
@@ -181,3 +198,50 @@ def boresights(mode, ecef, r_hat, v_hat, sun, cos_t, sin_t, radius, out):
                 radius[i],
             )  # fmt: skip
             out[0, e, i], out[1, e, i], out[2, e, i] = bx, by, bz
+
+
+@njit(cache=True, error_model="numpy")
+def frame_columns(b, ref, out):
+    """:func:`frame` of every column of the boresights ``b`` and references ``ref`` (3, M) into ``out``
+    (3, 3, M) (:func:`sim.attitude.pointing_frame`)."""
+    for k in range(b.shape[1]):
+        m = frame((b[0, k], b[1, k], b[2, k]), (ref[0, k], ref[1, k], ref[2, k]))
+        out[0, 0, k], out[0, 1, k], out[0, 2, k] = m[0], m[1], m[2]
+        out[1, 0, k], out[1, 1, k], out[1, 2, k] = m[3], m[4], m[5]
+        out[2, 0, k], out[2, 1, k], out[2, 2, k] = m[6], m[7], m[8]
+
+
+@njit(cache=True, error_model="numpy")
+def _dcm_col(c, k):
+    """The DCM c[:, :, k] of a flat (3, 3, M) array as a 9-tuple of rows."""
+    return (
+        c[0, 0, k], c[0, 1, k], c[0, 2, k],
+        c[1, 0, k], c[1, 1, k], c[1, 2, k],
+        c[2, 0, k], c[2, 1, k], c[2, 2, k],
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def rotation_columns(c_from, c_to, trace_m1, v):
+    """:func:`relative_rotation` of every column pair (3, 3, M): tr R - 1 into ``trace_m1`` (M,) and the
+    axial vector into ``v`` (3, M) (:func:`sim.attitude.rotation_angle_axis`)."""
+    for k in range(trace_m1.shape[0]):
+        trace_m1[k], v[0, k], v[1, k], v[2, k] = relative_rotation(_dcm_col(c_from, k), _dcm_col(c_to, k))
+
+
+@njit(cache=True, error_model="numpy")
+def interpolate_columns(c_from, c_to, fraction, theta, axis, out):
+    """The attitude a ``fraction`` (M,) of the way from ``c_from`` to ``c_to`` (3, 3, M), rotation angle
+    ``theta`` (M,) [rad] about the unit ``axis`` (3, M), into ``out``: ``c_to`` from fraction 1 on,
+    ``c_from`` for a rotation below 1e-9 rad, else :func:`partial_rotation`
+    (:func:`sim.attitude.interpolate_attitude`)."""
+    for k in range(fraction.shape[0]):
+        if fraction[k] >= 1.0:
+            m = _dcm_col(c_to, k)
+        elif theta[k] < 1e-9:
+            m = _dcm_col(c_from, k)
+        else:
+            m = partial_rotation(_dcm_col(c_from, k), axis[0, k], axis[1, k], axis[2, k], fraction[k], theta[k])
+        out[0, 0, k], out[0, 1, k], out[0, 2, k] = m[0], m[1], m[2]
+        out[1, 0, k], out[1, 1, k], out[1, 2, k] = m[3], m[4], m[5]
+        out[2, 0, k], out[2, 1, k], out[2, 2, k] = m[6], m[7], m[8]
