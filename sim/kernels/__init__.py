@@ -7,6 +7,9 @@ order as their array form, with IEEE arithmetic (no ``fastmath``) and one core (
 the trajectories are those of the array code bit for bit. The one exception to "everything inside":
 ``arctan2`` comes from numpy's vector loop between two kernels (numba's libm ``atan2`` differs from
 numpy's SIMD one in the last bit for a few per cent of arguments; ``sin``, ``cos`` and ``sqrt`` agree).
-The compiled code is cached next to each module (``__pycache__``): the first import in a fresh checkout
-compiles it once.
+The pointing, rotation, slew-timing and wheel-energy cores (:mod:`sim.kernels.pointing`,
+:mod:`sim.kernels.slew`) are the one implementation of their formulas: the array functions of
+:mod:`sim.attitude` and :mod:`sim.wheel_power` call them elementwise (``numba.vectorize``) or in loops
+over flat columns. The compiled code is cached next to each module (``__pycache__``): the first import in
+a fresh checkout compiles it once.
 """
