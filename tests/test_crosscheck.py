@@ -380,3 +380,37 @@ def test_committed_transfer_results_pair_both_simulators():
         if r["policy"] == "greedy" and r["scenario"].startswith("single"):
             ours, bsk = np.mean(r["ours"]["return"]), np.mean(r["bsk"]["return"])
             assert abs(ours - bsk) <= 0.25 * max(abs(bsk), 1.0), (r["scenario"], ours, bsk)
+
+
+def test_the_bsk_side_supervisor_reviews_like_ours():
+    """The cross-check's per-satellite reviewer (BSK-RL side) overrides exactly where the simulator's
+    supervised policy does, on the same telemetry, step by step, and it does override."""
+    from flight.config import SupervisorConfig
+    from ground.crosscheck.transfer import _reviewer, make_factory
+    from ground.supervised import satellite_telemetry, supervised
+    from sim import VectorConstellation
+    from sim.scenarios import get_scenario
+
+    cfg = SupervisorConfig()
+    scenario = get_scenario("cluster")  # a battery that starts low: the supervisor has to step in
+    scenario = scenario.model_copy(
+        update={"satellite": scenario.satellite.model_copy(update={"initial_battery_fraction": 0.03})}
+    )
+    env = VectorConstellation(scenario, num_envs=1, seed=2)
+    obs, info = env.reset(seed=2)
+    ours = supervised(make_factory("random", seed=4), cfg)(env)
+    bare = make_factory("random", seed=4)(env)  # the same proposals, unreviewed
+    review = _reviewer(env.spec, env.n, cfg)
+    overrides = 0
+    for _ in range(150):
+        mask = info["action_mask"]
+        tel = env.telemetry()
+        per_sat = [satellite_telemetry(tel, 0, i) for i in range(env.n)]
+        proposed = bare(obs, mask)
+        theirs = review(per_sat, obs[0], mask[0], proposed[0])
+        act = ours(obs, mask)
+        np.testing.assert_array_equal(theirs, act[0])
+        overrides += int((act != proposed).sum())
+        obs, *_, info = env.step(act)
+    assert overrides > 0
+    assert _reviewer(env.spec, env.n, None) is None

@@ -131,10 +131,15 @@ def transfer_command(
     bundle: Path = typer.Option(None, "--bundle", help="policy bundle directory (eomarl export)"),
     seed: int = typer.Option(0, help="first episode seed"),
     out: Path = typer.Option(Path("results/crosscheck"), help="output folder (transfer.json is merged)"),
+    supervisor: bool = typer.Option(False, "--supervisor", help="pass every action through the flight supervisor"),
+    flight_config: Path = typer.Option(None, "--flight-config", help="flight.toml whose [supervisor] to apply"),
 ) -> None:
     """Return, unique captures and failures of bundle/random/greedy in BSK-RL next to ours."""
     _check_common(seed=seed, out=out, episodes=episodes)
     input_dir(bundle, "--bundle")
+    from flight.config import load_config
+
+    sup = load_config(flight_config).supervisor if (supervisor or flight_config is not None) else None
     _require_bsk()
     from ground.crosscheck import compare
     from ground.crosscheck.report import write_transfer
@@ -150,6 +155,7 @@ def transfer_command(
         seed=seed,
         bundle=bundle,
         progress=lambda msg: console.print("  " + msg, highlight=False),
+        supervisor=sup,
     )
     console.print(compare.transfer_table(rows))
     paths = write_transfer(rows, out, meta=_meta())

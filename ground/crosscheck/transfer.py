@@ -13,7 +13,10 @@ Policies: the rules of :mod:`interfaces.baselines` and policy bundles
 runner (:func:`sim.rollout.run_episodes`), as eval and the baselines do. Statistics per episode:
 return (team reward, failure penalties included), unique captures, failed satellites and
 decisions. Both episodes end at the first failure (``team_terminates_on_failure``) or the
-time limit.
+time limit. With a supervisor config every proposed action passes the flight supervisor through
+the flight decision function (:func:`flight.decision.decide_encoded`), one supervisor per
+satellite, in both simulators: ours through :func:`ground.supervised.supervised`, BSK-RL's on the
+telemetry the adapter built.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +32,9 @@ from interfaces.observation import action_mask, encode, get_spec
 from sim.config import ConfigError, ScenarioConfig
 from sim.rollout import PolicyFactory
 from sim.scenarios import get_scenario
+
+if TYPE_CHECKING:
+    from flight.config import SupervisorConfig
 
 PolicyFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """(obs (N, obs_dim), mask (N, A)) -> actions (N,)."""
@@ -60,17 +67,22 @@ def run_ours(cfg: ScenarioConfig | str, factory: PolicyFactory, seed: int) -> di
     return {key: float(result[key][0]) for key in STAT_KEYS}
 
 
-def run_bsk(bsk, policy: PolicyFn, k: int, spec) -> dict[str, float]:
-    """One episode of the (already reset) BSK-RL env, observations through our adapter."""
+def run_bsk(bsk, policy: PolicyFn, k: int, spec, supervisor: SupervisorConfig | None = None) -> dict[str, float]:
+    """One episode of the (already reset) BSK-RL env, observations through our adapter; with
+    ``supervisor``, each satellite's proposal passes its own flight supervisor."""
     from ground.crosscheck.adapter import satellite_telemetry, stack_telemetry
 
     env = bsk.env
     sats = bsk.satellites
+    review = _reviewer(spec, len(sats), supervisor)
     total, steps = 0.0, 0
     while True:
-        tel = stack_telemetry([satellite_telemetry(s, env, k) for s in sats])
+        per_sat = [satellite_telemetry(s, env, k) for s in sats]
+        tel = stack_telemetry(per_sat)
         obs, mask = encode(tel, spec), action_mask(tel)
         actions = policy(obs, mask)
+        if review is not None:
+            actions = review(per_sat, obs, mask, actions)
         live = set(env.agents)
         _, reward, term, trunc, _ = env.step({s.name: int(actions[i]) for i, s in enumerate(sats) if s.name in live})
         total += float(sum(reward.values()))
@@ -85,6 +97,28 @@ def run_bsk(bsk, policy: PolicyFn, k: int, spec) -> dict[str, float]:
     }
 
 
+def _reviewer(spec, n: int, config: SupervisorConfig | None):
+    """``(telemetry per satellite, obs, mask, proposed) -> actions`` through one flight supervisor
+    per satellite (None without a config)."""
+    if config is None:
+        return None
+    from flight.decision import decide_encoded
+    from flight.supervisor import Supervisor
+    from ground.supervised import Proposal
+
+    supervisors = [Supervisor(spec, config) for _ in range(n)]
+    proposal = Proposal(spec)
+
+    def review(per_sat, obs: np.ndarray, mask: np.ndarray, proposed: np.ndarray) -> np.ndarray:
+        out = np.asarray(proposed, dtype=np.int64).copy()
+        for i, tel in enumerate(per_sat):
+            proposal.action = int(out[i])
+            out[i] = decide_encoded(tel, obs[i], mask[i], proposal, supervisors[i]).verdict.action
+        return out
+
+    return review
+
+
 def run_transfer(
     scenario: str,
     policies: list[str],
@@ -93,8 +127,12 @@ def run_transfer(
     bundle: Path | None = None,
     progress: Callable[[str], None] | None = None,
     on_row: Callable[[dict], None] | None = None,
+    supervisor: SupervisorConfig | None = None,
 ) -> list[dict]:
     """Rows {scenario, policy, episodes, seed, ours: {stat: [per episode]}, bsk: {...}, wall_s}.
+
+    ``supervisor``: pass every action of every policy through the flight supervisor (the row's
+    policy label gets ``+supervisor``).
 
     ``on_row`` is called with each row as soon as it is complete (to save it before the next).
     """
@@ -109,7 +147,8 @@ def run_transfer(
     for name in policies:
         row = {
             "scenario": cfg.name,
-            "policy": name if name != "bundle" else f"bundle:{Path(bundle).name}",
+            "policy": (name if name != "bundle" else f"bundle:{Path(bundle).name}")
+            + ("+supervisor" if supervisor is not None else ""),
             "episodes": episodes,
             "seed": seed,
             "ours": {k: [] for k in STAT_KEYS},
@@ -121,10 +160,15 @@ def run_transfer(
             t0 = time.time()
             env = VectorConstellation(cfg, num_envs=1, seed=ep_seed, autoreset=False)
             draw = EpisodeDraw.from_sim(env, 0, seed=ep_seed)
-            res_o = run_ours(cfg, make_factory(name, seed=ep_seed, bundle=bundle), ep_seed)
+            ours = make_factory(name, seed=ep_seed, bundle=bundle)
+            if supervisor is not None:
+                from ground.supervised import supervised
+
+                ours = supervised(ours, supervisor)
+            res_o = run_ours(cfg, ours, ep_seed)
             t1 = time.time()
             bsk.reset(draw)
-            res_b = run_bsk(bsk, make_factory(name, seed=ep_seed, bundle=bundle)(env), cfg.k, spec)
+            res_b = run_bsk(bsk, make_factory(name, seed=ep_seed, bundle=bundle)(env), cfg.k, spec, supervisor)
             t2 = time.time()
             row["wall_s"]["ours"] += t1 - t0
             row["wall_s"]["bsk"] += t2 - t1
