@@ -13,7 +13,7 @@ from numba import njit
 
 from sim.constants import R_EARTH_M
 
-NADIR, TARGET, SUN, HILL = 0, 1, 2, 3  # sim.attitude's pointing modes (that module imports this one)
+NADIR, TARGET, SUN, HILL = 0, 1, 2, 3  # the pointing modes (sim.attitude re-exports them, documented)
 
 
 @njit(cache=True, error_model="numpy")
