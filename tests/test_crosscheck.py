@@ -26,14 +26,10 @@ KNOWN_VIOLATIONS = {
     # very tick its image fires, which happens in the tight cluster where neighbours end steps:
     # it then stores one image of phantom data per second (no reward). Not our physics.
     "cluster": ("storage max error",),
-    # The walker takes 6 % fewer images under the script than Basilisk (779 vs 732: our fixed 5 s
-    # settle against BSK-RL's attitude-error trigger); 47 images are 23 Gbit, of which all but
-    # 10.5 are downlinked: just past the 10 Gbit bound (20 images).
-    "walker": ("storage max error",),
-    # Sun-synchronous noon-midnight orbit: the same storage effect (211 vs 223 images), and the
-    # charge phase gains 6.1 Wh less than in Basilisk (of ~120 Wh; not yet explained: the slew to
-    # the Sun at the start and the eclipse entry in the phase are the candidates).
-    "orbit-sso-u0": ("storage max error", "battery error over the charge phase"),
+    # Sun-synchronous noon-midnight orbit: the charge phase gains 5.6 Wh more than in Basilisk
+    # (130 vs 124 Wh; not yet explained: the slew to the Sun at the start and the eclipse entry in
+    # the phase are the candidates).
+    "orbit-sso-u0": ("battery error over the charge phase",),
 }
 
 
