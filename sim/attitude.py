@@ -25,8 +25,9 @@ from sim.vec3 import cross, dot, matvec, norm
 
 NADIR, TARGET, SUN, HILL = kp.NADIR, kp.TARGET, kp.SUN, kp.HILL
 """Pointing modes (defined once, in the compiled pointing kernels): boresight to nadir (the initial
-attitude), to a ground target, away from the Sun (panel on Sun), or the Hill frame (body x radial, y along-track, z = imager along the orbit normal):
-BSK-RL's downlink attitude (``fsw.BasicFSWModel.NadirPointTask``, Basilisk's ``hillPoint``)."""
+attitude), to a ground target, away from the Sun (panel on Sun), or the Hill frame (body x radial,
+y along-track, z = imager along the orbit normal): BSK-RL's downlink attitude
+(``fsw.BasicFSWModel.NadirPointTask``, Basilisk's ``hillPoint``)."""
 
 # Layout: component-first (sim.vec3): vectors (3, *S), DCMs (3, 3, *S) with C[i] = body axis i.
 
