@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import platform
 import time
 from datetime import UTC, datetime
@@ -46,11 +47,13 @@ def main(argv: list[str] | None = None) -> None:
                 continue
             raise
         print(f"== {name} ...", flush=True)
-        t0 = time.perf_counter()
+        t0, load_start = time.perf_counter(), os.getloadavg()
         result = module.run(quick=args.quick)
         result["_meta"] = {
             "quick": args.quick,
             "wall_s": round(time.perf_counter() - t0, 1),
+            "load_average_1_5_15_start": [round(x, 2) for x in load_start],
+            "load_average_1_5_15_end": [round(x, 2) for x in os.getloadavg()],
             "machine": platform.platform(),
             "python": platform.python_version(),
             "date": datetime.now(UTC).isoformat(timespec="seconds"),

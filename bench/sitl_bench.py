@@ -24,6 +24,18 @@ def _bundle(tmp: Path) -> Path:
     return out
 
 
+def _warm_simulator(cfg) -> None:
+    """Load the simulator's compiled step kernels (sim.kernels) before anything is timed: both timed runs
+    step the simulator in this process, and only the first would otherwise pay the one-time load."""
+    import numpy as np
+
+    from sim import VectorConstellation
+
+    env = VectorConstellation(cfg, num_envs=1, seed=0)
+    env.reset(seed=0)
+    env.step(np.full((1, cfg.num_satellites), env.n_actions - 1))
+
+
 def run(quick: bool = False) -> dict:
     from ground.sitl.inprocess import run_inprocess
     from ground.sitl.mission import SitlOptions, run_mission
@@ -35,6 +47,7 @@ def run(quick: bool = False) -> dict:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         bundle = _bundle(tmp)
+        _warm_simulator(cfg)
         t0 = time.perf_counter()
         ref = run_inprocess(cfg, 0, 1, bundle=bundle)
         inproc_s = time.perf_counter() - t0

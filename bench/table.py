@@ -35,11 +35,17 @@ def _stale(d: dict) -> str:
     return " **Invalidated: measured on the simulator before its physics changed (docs/results.md); not yet rerun.**"
 
 
-def _load_text(sim: dict) -> str:
-    """The machine load the simulator benchmark ran under (start of the run where recorded, else its end)."""
-    for key, when in (("load_average_1_5_15_start", "at the start"), ("load_average_1_5_15", "at the end")):
-        if key in sim:
-            return f" (load average {sim[key][0]:.1f} on 2 cores {when} of the run)"
+def _load_text(result: dict) -> str:
+    """The machine load a benchmark ran under (start of the run where recorded, else its end): its own
+    record (the simulator benchmark's) or the one ``bench.run`` keeps in ``_meta``."""
+    meta = result.get("_meta", {})
+    for source, key, when in (
+        (result, "load_average_1_5_15_start", "at the start"),
+        (result, "load_average_1_5_15", "at the end"),
+        (meta, "load_average_1_5_15_start", "at the start"),
+    ):
+        if key in source:
+            return f" (load average {source[key][0]:.1f} on 2 cores {when} of the run)"
     return ""
 
 
@@ -130,7 +136,8 @@ def render() -> str:
     train = _load("train")
     if train:
         out += [
-            f"**Training** (`train.json`, {_date(train)}): default config, 32 envs × 64 steps.{_stale(train)}",
+            f"**Training** (`train.json`, {_date(train)}): default config, 32 envs × 64 steps"
+            f"{_load_text(train)}.{_stale(train)}",
             "",
             "| algorithm | scenario | env steps/s | agent steps/s |",
             "|---|---|---|---|",
@@ -188,7 +195,7 @@ def render() -> str:
             f"{sitl['sitl_decisions_per_s']:.0f} decision steps/s vs {sitl['inprocess_decisions_per_s']:.0f} "
             f"in-process with the same bundle (overhead {sitl['overhead_ratio_inprocess_over_sitl']:.1f}×), "
             f"{sitl['sitl_wall_s_including_startup']:.0f} s wall including start-up; decisions identical: "
-            f"{sitl['identical_decisions']}.{_stale(sitl)}",
+            f"{sitl['identical_decisions']}{_load_text(sitl)}.{_stale(sitl)}",
             "",
         ]
     fuzz = _load("link_fuzz")
