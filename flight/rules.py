@@ -44,6 +44,12 @@ class GreedyPolicy(RuleFlightPolicy):
     rule = "greedy"
 
 
+class EarliestPolicy(RuleFlightPolicy):
+    """The earliest-first rule: capture the listed target whose window closes first."""
+
+    rule = "earliest"
+
+
 class SpreadPolicy(RuleFlightPolicy):
     """The spread rule: satellite ``sat_id`` takes the ``sat_id``-th best target of its list."""
 
@@ -82,6 +88,7 @@ class ChargePolicy:
 
 RULE_POLICIES = {
     "greedy": GreedyPolicy,
+    "earliest": EarliestPolicy,
     "spread": SpreadPolicy,
     "resource-greedy": ResourceGreedyPolicy,
     "claim-greedy": ClaimGreedyPolicy,

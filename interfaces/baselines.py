@@ -10,6 +10,8 @@ rule                what it does
 ``greedy``          charge when the battery is low, desaturate when a wheel is fast, downlink
                     when storage is high and a station is in view, else capture the
                     highest-priority listed target (charge when none is listed).
+``earliest``        greedy's resource rules, but capture the first listed target (the window
+                    that closes first), whatever its priority: every target in turn.
 ``spread``          greedy's resource rules, but satellite k of a team captures the k-th best
                     target of its own list (priority descending, ties by list order, i.e.
                     earliest window close first; with m < k + 1 listed targets it takes rank
@@ -42,7 +44,7 @@ from interfaces.actions import Action
 from interfaces.errors import SpecError
 from interfaces.observation import ObservationSpec, uses_claims
 
-RULE_NAMES = ("random", "greedy", "spread", "resource-greedy")
+RULE_NAMES = ("random", "greedy", "earliest", "spread", "resource-greedy")
 """The rules every observation spec supports (the baseline tables play them all)."""
 INTENT_RULE_NAMES = ("claim-greedy",)
 """Rules that read intent claims (eomarl-v2 observations only)."""
@@ -110,6 +112,12 @@ def _best_target(priority: np.ndarray, mask: np.ndarray, k: int) -> np.ndarray:
     return np.where(mask[..., :k].any(-1), best, -1)
 
 
+def _earliest_target(mask: np.ndarray, k: int) -> np.ndarray:
+    """The first listed slot (the window that closes first: the lists are sorted by close time); -1 when none."""
+    listed = mask[..., :k]
+    return np.where(listed.any(-1), np.argmax(listed, axis=-1), -1)
+
+
 def _spread_target(priority: np.ndarray, mask: np.ndarray, k: int, sat_index: np.ndarray) -> np.ndarray:
     """Slot of rank ``sat_index mod m`` among the m listed targets (priority descending, stable); -1 when none."""
     listed = mask[..., :k]
@@ -136,6 +144,17 @@ def greedy_actions(
     """Greedy rule actions for observations (..., obs_dim) and masks (..., K+3)."""
     f = _features(obs, spec)
     return _greedy_from_target(_best_target(f["priority"], mask, spec.k), f, mask, spec.k, rules)
+
+
+def earliest_actions(
+    obs: np.ndarray, mask: np.ndarray, spec: ObservationSpec, rules: GreedyRules = GreedyRules()
+) -> np.ndarray:
+    """Earliest-first rule actions: capture the listed target whose window closes first, whatever its
+    priority (greedy's resource rules on top). Taking every target in turn leaves none behind: where
+    resources do not bind and priorities are alike, this images the most (near the offline optimum on
+    the single satellite and the Walker constellation, docs/bound.md)."""
+    f = _features(obs, spec)
+    return _greedy_from_target(_earliest_target(mask, spec.k), f, mask, spec.k, rules)
 
 
 def claim_greedy_actions(
@@ -245,6 +264,8 @@ class RulePolicy:
             return random_actions(mask, self._rng)
         if self.name == "greedy":
             return greedy_actions(obs, mask, self.spec)
+        if self.name == "earliest":
+            return earliest_actions(obs, mask, self.spec)
         if self.name == "spread":
             return spread_actions(obs, mask, self.spec, self.sat_index)
         if self.name == "claim-greedy":

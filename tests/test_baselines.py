@@ -9,6 +9,7 @@ from interfaces.actions import Action
 from interfaces.baselines import (
     RULE_NAMES,
     ResourceRules,
+    earliest_actions,
     greedy_actions,
     random_actions,
     resource_greedy_actions,
@@ -59,6 +60,20 @@ def test_greedy_rules_in_order():
     assert greedy_actions(obs(storage=0.6), mask(), SPEC) == 0  # no station: keep capturing
     assert greedy_actions(obs(storage=0.6, wheels=(0, -0.75, 0)), mask(downlink=True), SPEC) == DESAT
     assert greedy_actions(obs(battery=0.2, wheels=(0.9, 0, 0)), mask(), SPEC) == CHARGE
+
+
+def test_earliest_takes_the_first_listed_target_whatever_its_priority():
+    low_first = obs(priorities=(0.1, 0.9, 0.8, 0.7))
+    assert earliest_actions(low_first, mask(), SPEC) == 0  # greedy: slot 1
+    assert greedy_actions(low_first, mask(), SPEC) == 1
+    assert earliest_actions(low_first, mask((False, False, True, True)), SPEC) == 2  # first listed
+    assert earliest_actions(low_first, mask((False,) * 4), SPEC) == CHARGE
+    # greedy's resource rules
+    assert earliest_actions(obs(storage=0.6), mask(downlink=True), SPEC) == DOWNLINK
+    assert earliest_actions(obs(wheels=(0.0, 0.0, -0.8)), mask(), SPEC) == DESAT
+    assert earliest_actions(obs(battery=0.2), mask(), SPEC) == CHARGE
+    batch = np.stack([low_first, obs()])
+    assert earliest_actions(batch, np.stack([mask((False, True, True, True)), mask()]), SPEC).tolist() == [1, 0]
 
 
 def test_spread_gives_each_satellite_its_own_rank():
@@ -127,7 +142,7 @@ def test_rule_policy_guard_charges_once_when_time_stands_still():
 
 
 def test_rule_policy_names():
-    assert set(RULE_NAMES) == {"random", "greedy", "spread", "resource-greedy"}
+    assert set(RULE_NAMES) == {"random", "greedy", "earliest", "spread", "resource-greedy"}
     team = np.stack([obs()] * 4)
     assert rule_policy("spread", SPEC)(team, np.stack([mask()] * 4)).tolist() == [0, 2, 1, 3]
     with pytest.raises(SpecError, match="unknown rule policy 'smart'"):

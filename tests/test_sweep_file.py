@@ -159,7 +159,7 @@ def test_cli_errors_are_one_line(tmp_path):
 
 
 def test_report_table_shows_every_rule_baseline(tmp_path):
-    """`eomarl sweep report`: random, greedy, spread and resource-greedy columns from summary.csv."""
+    """`eomarl sweep report`: a column per rule (random, greedy, earliest, spread, resource-greedy) from summary.csv."""
     from types import SimpleNamespace
 
     from rich.console import Console
@@ -177,6 +177,7 @@ def test_report_table_shows_every_rule_baseline(tmp_path):
         "final_return_ci95": "2",
         "random_return": "1.25",
         "greedy_return": "2.5",
+        "earliest_return": "3.0625",
         "spread_return": "3.75",
         "resource_greedy_return": "4.125",
         "train_failure_rate": "0",
@@ -188,8 +189,8 @@ def test_report_table_shows_every_rule_baseline(tmp_path):
     console.print(report_table(SimpleNamespace(name="s", files={"summary": summary})))
     text = console.export_text()
     header = next(line for line in text.splitlines() if "condition" in line)
-    assert all(p in header for p in ("random", "greedy", "spread", "resource-greedy"))
-    assert all(v in text for v in ("1.25", "2.50", "3.75", "4.12"))
+    assert all(p in header for p in ("random", "greedy", "earliest", "spread", "resource-greedy"))
+    assert all(v in text for v in ("1.25", "2.50", "3.06", "3.75", "4.12"))
 
 
 def test_report_table_percent_of_bound_and_mismatches(tmp_path):

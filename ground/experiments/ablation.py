@@ -24,6 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ground.io import write_bytes_atomic, write_json_atomic
 from ground.rl import checkpoint as ckpt
+from interfaces.baselines import RULE_NAMES
 from sim.config import ConfigError
 
 PARTS = ("all", "rules", "arms")
@@ -54,7 +55,7 @@ class Ablation(BaseModel):
     episodes: int = Field(64, ge=1)
     eval_seed: int = Field(0, ge=0)
     num_envs: int = Field(16, ge=1)
-    baselines: tuple[str, ...] = ("random", "greedy", "spread", "resource-greedy")
+    baselines: tuple[str, ...] = RULE_NAMES
     arms: dict[str, Arm] = Field(min_length=1)
 
 

@@ -76,6 +76,7 @@ from ground.experiments.aggregate_stats import ci95, nanmean, nanstd, t_quantile
 from ground.experiments.sweepfile import Trial, config_hash
 from ground.experiments.worker import run_status
 from ground.rl import checkpoint as ckpt
+from interfaces.baselines import RULE_NAMES
 
 __all__ = [
     "BASELINE_HEADER",
@@ -120,7 +121,7 @@ def conditions_of(trials: list[Trial]) -> list[Trial]:
     return list(seen.values())
 
 
-BASELINE_POLICIES = ("random", "greedy", "spread", "resource-greedy")
+BASELINE_POLICIES = RULE_NAMES
 """The rules of :mod:`interfaces.baselines` whose returns every study and sweep reports."""
 
 
@@ -215,10 +216,7 @@ def summarise(trials: list[Trial], curves, baseline_rows) -> list[tuple]:
                     nanmean(col["failure_rate"]),
                     nanmean(col["wall_s"]),
                     float(np.nanmax(col["wall_s"])),
-                    base.get((cond.key, "random"), math.nan),
-                    base.get((cond.key, "greedy"), math.nan),
-                    base.get((cond.key, "spread"), math.nan),
-                    base.get((cond.key, "resource-greedy"), math.nan),
+                    *(base.get((cond.key, p), math.nan) for p in BASELINE_POLICIES),
                 )
             )
     return rows
