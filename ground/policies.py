@@ -35,7 +35,9 @@ from sim.config import ConfigError
 from sim.core import VectorConstellation
 from sim.rollout import PolicyFactory, PolicyFn
 
-POLICY_HELP = "random | greedy | spread | resource-greedy | claim-greedy (eomarl-v2) | bundle:PATH | checkpoint:RUN"
+POLICY_HELP = (
+    "random | greedy | earliest | spread | resource-greedy | claim-greedy (eomarl-v2) | bundle:PATH | checkpoint:RUN"
+)
 
 
 def parse_policy(name: str) -> tuple[str, str]:

@@ -125,7 +125,7 @@ def transfer_command(
     policy: list[str] = typer.Option(
         None,
         "--policy",
-        help="random | greedy | spread | resource-greedy (repeatable; "
+        help="random | greedy | earliest | spread | resource-greedy (repeatable; "
         "default random and greedy, plus the bundle when --bundle is given)",
     ),
     bundle: Path = typer.Option(None, "--bundle", help="policy bundle directory (eomarl export)"),
@@ -203,7 +203,7 @@ def table_command(
     policy: list[str] = typer.Option(
         None,
         "--policy",
-        help="rules (random | greedy | spread | resource-greedy; repeatable; default random and greedy)",
+        help="rules (random | greedy | earliest | spread | resource-greedy; repeatable; default random and greedy)",
     ),
     episodes: int = typer.Option(5, min=1, help="episodes per row"),
     seed: int = typer.Option(0, help="first episode seed"),

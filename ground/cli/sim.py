@@ -87,7 +87,9 @@ def sim_info(
 @sim_app.command("rollout")
 def sim_rollout(
     scenario: str = typer.Argument(..., help="preset name or .toml file"),
-    policy: list[str] = typer.Option(["random"], help="random | greedy | spread | resource-greedy (repeat to compare)"),
+    policy: list[str] = typer.Option(
+        ["random"], help="random | greedy | earliest | spread | resource-greedy (repeat to compare)"
+    ),
     episodes: int = typer.Option(4, help="episodes per policy (>= 1)"),
     seed: int = typer.Option(0),
     num_envs: int = typer.Option(0, help="parallel envs (0: one per episode)"),

@@ -167,7 +167,7 @@ def eval_command(
         None,
         "--baseline",
         "--policy",
-        help="instead of a run: random | greedy | spread | resource-greedy | claim-greedy | bundle:PATH | "
+        help="instead of a run: random | greedy | earliest | spread | resource-greedy | claim-greedy | bundle:PATH | "
         "checkpoint:RUN",
     ),
     baselines: bool = typer.Option(False, "--baselines", help="also play every rule baseline on the same episodes"),

@@ -18,8 +18,8 @@ Files (all plain CSV, one header row):
     episodes that *ended* in the bin: the plotted curve), recent_mean / recent_std (the
     trainer's rolling 32-episode return at the bin's last update), failure_mean, unique_mean.
 ``baselines.csv``
-    condition, scenario, policy (random | greedy | spread | resource-greedy), episodes, return_mean, return_std,
-    unique_captures_mean, failures_mean, steps_mean.
+    condition, scenario, policy (random | greedy | earliest | spread | resource-greedy), episodes, return_mean,
+    return_std, unique_captures_mean, failures_mean, steps_mean.
 ``summary.csv``
     one row per condition x algorithm: final return (mean return of the training episodes
     that ended in the last 20 % of the env-step budget) mean/std over seeds (population std)
