@@ -107,6 +107,7 @@ class SatelliteConfig(_Strict):
 
     @property
     def panel_peak_power_w(self) -> float:
+        """Panel output [W] facing the Sun at 1 AU (the simulator scales it to the Sun's distance)."""
         return self.panel_area_m2 * self.panel_efficiency * SOLAR_FLUX_W_M2
 
 

@@ -259,7 +259,7 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         geo = self._geometry_at(self.t[envs])
         for name in ("r_hat", "v_hat", "sun"):
             getattr(self._geo, name)[:, envs] = getattr(geo, name)
-        for name in ("theta", "cos_theta", "sin_theta"):
+        for name in ("theta", "cos_theta", "sin_theta", "flux_scale"):
             getattr(self._geo, name)[envs] = getattr(geo, name)
         self._mode_ecef[:, envs] = self.tgt_ecef[envs, 0].T[:, :, None]  # mode_tgt = 0
         c0 = self._frames(self.mode[envs], self._mode_ecef[:, envs], geo)

@@ -12,6 +12,8 @@
 - Sun direction: Astronomical Almanac low-precision formulae, Vallado Algorithm 29 (accuracy about
   0.01 deg), reduced from the mean ecliptic and equinox of date to J2000 by the general precession
   in longitude, 1.396971 deg per century (Meeus, Astronomical Algorithms, Ch. 25).
+- Sun distance (the same algorithm) for the solar flux: Basilisk's solar panel scales the flux at 1 AU by
+  (1 AU / d)^2, so a July epoch (aphelion, d = 1.017 AU) gives 3.3 % less power than 1 AU would.
 - Earth shadow: cylindrical model (Vallado Sec. 5.3): for a circular orbit of radius a the
   satellite is shadowed when r_hat . s_hat < -sqrt(1 - (R/a)^2).
 """
@@ -82,6 +84,13 @@ def sun_direction_eci(jd: float | np.ndarray, frame: np.ndarray | None = None) -
 
     Vallado (2013) Algorithm 29, reduced to the J2000 equinox (see the module docstring).
     """
+    return sun_position(jd, frame)[0]
+
+
+def sun_position(jd: float | np.ndarray, frame: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Earth->Sun unit vector (..., 3) as :func:`sun_direction_eci` and the Earth-Sun distance [AU] (...),
+    Vallado (2013) Algorithm 29: r = 1.000140612 - 0.016708617 cos M - 0.000139589 cos 2M (M the Sun's
+    mean anomaly; 0.983 AU in early January, 1.017 AU in early July)."""
     t = (np.asarray(jd, dtype=np.float64) - 2451545.0) / 36525.0
     mean_long = np.deg2rad(280.460 + 36000.771 * t)
     mean_anom = np.deg2rad(357.5291092 + 35999.05034 * t)
@@ -91,4 +100,13 @@ def sun_direction_eci(jd: float | np.ndarray, frame: np.ndarray | None = None) -
     obliquity = np.deg2rad(23.439291)  # mean obliquity of J2000
     sin_long = np.sin(ecl_long)
     sun = np.stack([np.cos(ecl_long), np.cos(obliquity) * sin_long, np.sin(obliquity) * sin_long], axis=-1)
-    return sun if frame is None else sun @ np.asarray(frame).T
+    distance_au = 1.000140612 - 0.016708617 * np.cos(mean_anom) - 0.000139589 * np.cos(2 * mean_anom)
+    return (sun if frame is None else sun @ np.asarray(frame).T), distance_au
+
+
+def solar_flux_scale(distance_au: float | np.ndarray) -> np.ndarray:
+    """Solar flux at ``distance_au`` from the Sun relative to its value at 1 AU, (1 AU / d)^2: what
+    Basilisk's ``simpleSolarPanel`` multiplies the 1 AU flux by (its ``sunDistanceFactor``, there with the
+    Sun-spacecraft distance; the spacecraft's offset from the Earth's centre, below 5e-5 AU, changes it
+    by less than 1e-4 and is left out)."""
+    return 1.0 / np.square(np.asarray(distance_au, dtype=np.float64))

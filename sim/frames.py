@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from sim.ephemeris import earth_rotation_angle, sun_direction_eci
+from sim.ephemeris import earth_rotation_angle, solar_flux_scale, sun_position
 from sim.geometry import Geometry
 from sim.kernels import pointing as kp
 from sim.satellites import SatelliteArrays
@@ -44,9 +44,11 @@ class FramesMixin:
     def _geometry_at(self, t: np.ndarray) -> Geometry:
         """Satellite, Sun and Earth-rotation geometry of every satellite at env times t (B,)."""
         r_hat, v_hat = self._states(t[:, None])
-        sun = to_first(sun_direction_eci(self.jd0 + t / 86400.0, self.pole_frame))[:, :, None]  # (3, B, 1)
+        sun, distance_au = sun_position(self.jd0 + t / 86400.0, self.pole_frame)
         theta = earth_rotation_angle(self.theta0, t)[:, None]
-        return Geometry(r_hat, v_hat, sun, theta, np.cos(theta), np.sin(theta))
+        flux = solar_flux_scale(distance_au)[:, None]
+        sun_cf = to_first(sun)[:, :, None]  # (3, B, 1)
+        return Geometry(r_hat, v_hat, sun_cf, theta, np.cos(theta), np.sin(theta), flux)
 
     def _geometry(self) -> None:
         """Cache the geometry at the current env times (reused by the next step's new tasks)."""

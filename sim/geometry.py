@@ -17,6 +17,8 @@ class Geometry:
         sun: unit Earth-to-Sun direction, (3, B, 1).
         theta: Earth rotation angle of each env, (B, 1) [rad].
         cos_theta, sin_theta: its cosine and sine (every boresight at this geometry rotates by it).
+        flux_scale: solar flux at the Sun's distance relative to 1 AU, (B, 1)
+            (:func:`sim.ephemeris.solar_flux_scale`).
     """
 
     r_hat: np.ndarray
@@ -25,3 +27,4 @@ class Geometry:
     theta: np.ndarray
     cos_theta: np.ndarray
     sin_theta: np.ndarray
+    flux_scale: np.ndarray

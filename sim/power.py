@@ -21,7 +21,9 @@ if TYPE_CHECKING:
 def solar_energy_j(env: VectorConstellation, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
     """Energy [J] the panel collects over [t0, t1] (B,) per satellite, (B, N).
 
-    Sun-pointing: full flux once the slew has ended. Nadir/target pointing (and sun-pointing
+    The flux is the 1 AU value scaled to the Sun's distance at the interval midpoint (Basilisk's
+    ``simpleSolarPanel``, :func:`sim.ephemeris.solar_flux_scale`). Sun-pointing: full flux once the slew
+    has ended. Nadir/target pointing (and sun-pointing
     before its slew ends, taken as nadir): cos(incidence) = max(0, -boresight . s_hat) with the
     pointing frame evaluated at the interval midpoint. Shadow time comes from the eclipse
     windows (exact).
@@ -30,7 +32,7 @@ def solar_energy_j(env: VectorConstellation, t0: np.ndarray, t1: np.ndarray) -> 
     out = np.empty_like(env.slew_dur)
     kpw.solar_energy(
         env.mode, env._mode_ecef, *env._geo_args(geo), t0, t1, env.slew_start, env.slew_dur, env.ecl_start,
-        env.ecl_end, env.sat.panel_peak_w, out,
+        env.ecl_end, env.sat.panel_peak_w, geo.flux_scale.reshape(-1), out,
     )  # fmt: skip
     return out
 

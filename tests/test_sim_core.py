@@ -58,8 +58,9 @@ def test_energy_balance_matches_integral_of_power():
             # sunlit seconds from a 0.1 s scan of the shadow function itself
             grid = np.arange(t1 - dt, t1, 0.1) + 0.05
             lit = shadow_function(env._params, grid, env.jd0, env.pole_frame) <= 0
+            # the 2024-07-01 epoch: the Sun 1.0167 AU away (aphelion 1.01673 AU on 07-05), flux x 1/1.0167^2
             np.testing.assert_allclose(
-                info["energy_in_j"][0, 0], sat.panel_peak_w[0] * lit.sum() * 0.1, rtol=2e-3, atol=30.0
+                info["energy_in_j"][0, 0], sat.panel_peak_w[0] / 1.0167**2 * lit.sum() * 0.1, rtol=2e-3, atol=30.0
             )
             checked += 1
         if term[0] or trunc[0]:

@@ -7,7 +7,7 @@ import pytest
 
 from sim.access import eclipse_windows, point_windows
 from sim.constants import J2_EARTH, MU_EARTH_M3_S2, R_EARTH_M
-from sim.ephemeris import gmst_rad, julian_date, sun_direction_eci
+from sim.ephemeris import gmst_rad, julian_date, solar_flux_scale, sun_direction_eci, sun_position
 from sim.orbit import CircularOrbits, central_angle_rad, ecef_unit_and_rate, eci_state
 
 A = R_EARTH_M + 500e3
@@ -187,3 +187,25 @@ def test_rotating_orbit_elements_keeps_the_physical_orbit():
     np.testing.assert_allclose(v1[:, 0], v0[:, 0] @ frame.T, atol=1e-9)
     np.testing.assert_array_equal(new.a_m, orb.a_m)
     assert abs(math.degrees(new.inc_rad[0]) - 50.0) < 0.14  # tilted by at most the pole offset
+
+
+@pytest.mark.parametrize(
+    ("epoch", "distance_au"),
+    # 2024 perihelion and aphelion (US Naval Observatory, Earth's seasons and apsides 2024)
+    [("2024-01-03T00:39:00", 0.983307), ("2024-07-05T05:06:00", 1.016725)],
+)
+def test_sun_distance_at_the_apsides(epoch, distance_au):
+    _, distance = sun_position(julian_date(epoch))
+    assert float(distance) == pytest.approx(distance_au, abs=5e-5)
+
+
+def test_panel_flux_scales_with_the_sun_distance_as_basilisk():
+    # Basilisk 2.12 simpleSolarPanel, 1 m^2 at 20 %, facing a Sun 1.0167 AU from the Earth's centre,
+    # spacecraft 7000 km from it toward the Sun: 263.3555 W (272.2 W at 1 AU)
+    from sim.config import SatelliteConfig
+
+    peak = SatelliteConfig(panel_area_m2=1.0, panel_efficiency=0.2).panel_peak_power_w
+    assert peak == pytest.approx(272.2)
+    sun_spacecraft_au = 1.0167 - 7000e3 / 149597870.693e3
+    assert peak * solar_flux_scale(sun_spacecraft_au) == pytest.approx(263.3555, rel=1e-5)
+    assert solar_flux_scale(1.0) == 1.0

@@ -112,7 +112,9 @@ def power_model(
     lit = np.diff(lit_cum)
     geo = env._geometry_at(((np.arange(span) + 0.5) * q).astype(np.float64))
     cos_nadir = np.maximum(0.0, (geo.r_hat[:, :, s] * geo.sun[:, :, 0]).sum(0))  # -(-r_hat) . sun
-    peak = float(sat.panel_peak_w[s])
+    # the panel's peak at the largest flux of the horizon (the Sun's distance moves it by < 1e-4 in an
+    # episode): optimistic, so the bound stays a bound
+    peak = float(sat.panel_peak_w[s]) * float(geo.flux_scale.max())
     nadir_cum = np.concatenate([[0.0], np.cumsum(peak * lit * cos_nadir)])
     normal = np.cross(geo.r_hat[:, :, s], geo.v_hat[:, :, s], axis=0)  # the Hill frame's imager axis
     cos_hill = np.maximum(0.0, -(normal * geo.sun[:, :, 0]).sum(0) / np.linalg.norm(normal, axis=0))

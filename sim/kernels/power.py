@@ -25,11 +25,12 @@ def sunlit(t_a, t_b, ecl_start, ecl_end, i):
 @njit(cache=True, error_model="numpy")
 def solar_energy(
     mode, ecef, r_hat, v_hat, sun, cos_t, sin_t, radius, t0, t1, slew_start, slew_dur, ecl_start, ecl_end,
-    panel_peak, out,
+    panel_peak, flux_scale, out,
 ):  # fmt: skip
     """Energy [J] (B, N) the panel collects over [t0, t1] (B,) into ``out``, with the geometry (as
     :func:`sim.kernels.pointing.frames`) at the interval midpoint: full flux while sun-pointing once
-    the slew has ended, cos(incidence) = max(0, -boresight . sun) otherwise, outside the eclipses."""
+    the slew has ended, cos(incidence) = max(0, -boresight . sun) otherwise, outside the eclipses.
+    ``panel_peak`` (N,) [W] at 1 AU, ``flux_scale`` (B,) the flux at the Sun's distance relative to it."""
     b, n = mode.shape
     for e in range(b):
         s = (sun[0, e], sun[1, e], sun[2, e])
@@ -45,7 +46,7 @@ def solar_energy(
             t_a = slew_end if sun_mode else t1[e]
             lit_before = sunlit(t0[e], t_a, ecl_start, ecl_end, i)
             lit_after = sunlit(t_a, t1[e], ecl_start, ecl_end, i)
-            out[e, i] = panel_peak[i] * (lit_before * cos_panel + lit_after)
+            out[e, i] = panel_peak[i] * flux_scale[e] * (lit_before * cos_panel + lit_after)
 
 
 @njit(cache=True, error_model="numpy")
