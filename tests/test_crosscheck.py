@@ -26,10 +26,6 @@ KNOWN_VIOLATIONS = {
     # very tick its image fires, which happens in the tight cluster where neighbours end steps:
     # it then stores one image of phantom data per second (no reward). Not our physics.
     "cluster": ("storage max error",),
-    # Sun-synchronous noon-midnight orbit: the charge phase gains 5.6 Wh more than in Basilisk
-    # (130 vs 124 Wh; not yet explained: the slew to the Sun at the start and the eclipse entry in
-    # the phase are the candidates).
-    "orbit-sso-u0": ("battery error over the charge phase",),
 }
 
 
