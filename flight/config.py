@@ -40,7 +40,7 @@ capacity / limit. Example with every default::
     energy_rule = true            # charge unless the battery lasts to the end of the current/next eclipse:
     load_power_w = 11.2           #   always-on load [W] (bus 10 W + three wheels' base 0.4 W each)
     energy_reserve_fraction = 0.05  # kept on top of that energy, fraction of capacity
-    wheel_load_fraction = 0.2     #   with |wheel speeds|_2 above this fraction of the limit the measured drain
+    wheel_load_fraction = 0.05    #   with |wheel speeds|_2 above this fraction of the limit the measured drain
                                   #   counts too, and above 2 x load_power_w it desaturates (the wheels draw)
     wheel_margin_rule = true      # desaturate unless a slew leaves every wheel below wheel_max_fraction:
     slew_wheel_fraction = 0.13    #   wheel-speed change a slew can add, fraction of the limit
@@ -183,7 +183,7 @@ class SupervisorConfig:
     energy_rule: bool = True
     load_power_w: float = field(default=11.2, metadata=_range(0.0))
     energy_reserve_fraction: float = field(default=0.05, metadata=_range(0.0, 1.0))
-    wheel_load_fraction: float = field(default=0.2, metadata=_range(0.0, 1.0))
+    wheel_load_fraction: float = field(default=0.05, metadata=_range(0.0, 1.0))
     wheel_margin_rule: bool = True
     slew_wheel_fraction: float = field(default=0.13, metadata=_range(0.0, 1.0))
     storage_rule: bool = True

@@ -37,7 +37,11 @@ motors' share of the load (momentum moved between wheels as the body turns) can 
 times the base load, and telemetry shows it only as that drop. When the measured drain then
 exceeds EXCESS_LOAD_FACTOR x ``load_power_w``, the rule desaturates instead of charging (motor
 power grows with wheel speed; dumping momentum is what lowers it). Slow wheels ignore the
-measurement, so a jump in the battery reading alone does not override the policy.
+measurement, so a jump in the battery reading alone does not override the policy. The default
+threshold, 5 % of the limit (31 rad/s), is where the attitude controller's holding limit cycle
+(about 0.4 W per rad/s of summed wheel speed at the 0.2 N m torque limit and 50 % motor
+efficiency) starts to cost as much as the base load: a satellite that starts an eclipse with its
+wheels at 10 % of the limit pays ~35 W for holding alone, three times the base load.
 
 WHEEL_MARGIN: a slew re-expresses the stored momentum in the new body axes, so any one wheel
 can end up with the whole norm of the three wheel speeds (equal spin inertias), and the slew's

@@ -245,11 +245,14 @@ def test_end_to_end_with_a_real_bundle(bundle, key_file, tmp_path):
     cfg.write_text(f"[bundle]\ntrusted_keys = {json.dumps(trusted_key_strings(trust))}\n")
     fp = FlightProcess(key_file, "--bundle", str(bundle), "--event-log", str(log), "--config", str(cfg))
     rng = np.random.default_rng(5)
+    # battery readings that only rise (charging): a fall between snapshots 1 s apart would read as a
+    # drain of kW, which the supervisor's energy rule rightly acts on; here only the policy is compared
+    charges = np.sort(rng.uniform(0.3, 1.0, 30)) * 1.44e6
     try:
         for seq in range(1, 31):
             tel = example_telemetry(
                 1000.0 + seq,
-                battery_charge_j=np.float64(rng.uniform(0.3, 1.0) * 1.44e6),
+                battery_charge_j=np.float64(charges[seq - 1]),
                 storage_bits=np.float64(rng.uniform(0, 4e12)),
                 target_id=np.where(rng.random(4) < 0.3, -1, np.arange(4) + 100),
                 station_open_s=np.float64(1000.0 + seq + rng.uniform(-300, 300)),

@@ -305,3 +305,25 @@ def test_energy_reserve_uses_the_measured_drain_and_desaturates_when_the_wheels_
     # time going back (a new mission) forgets the measurement
     again = example_telemetry(NOW - 500.0, battery_charge_j=np.float64(100e3), **kw)
     assert slow.review(again, action_mask(again), 0).action == 0 and slow.measured_load_w == 0.0
+
+
+def test_energy_reserve_counts_the_holding_power_of_moderately_fast_wheels():
+    # in eclipse, charging, wheels at ~10 % of the limit (the example's 71 rad/s norm): the attitude
+    # hold costs ~35 W on top of the 11.2 W base load (measured in the simulator's stress case);
+    # 1500 s of eclipse left: 11.2 W needs 16.8 + 9 = 25.8 kJ, the measured 46 W needs 69 + 9 = 78 kJ
+    kw = dict(
+        battery_capacity_j=np.float64(SMALL), eclipse_start_s=np.float64(NOW - 100.0),
+        eclipse_end_s=np.float64(NOW + 1500.0),
+    )  # fmt: skip
+    sup = Supervisor(DEFAULT_SPEC, SupervisorConfig())
+    for t, e in ((NOW - 20.0, 60.92e3), (NOW, 60e3)):  # 920 J in 20 s: 46 W
+        tel = example_telemetry(t, battery_charge_j=np.float64(e), **kw)
+        v = sup.review(tel, action_mask(tel), CHARGE)
+    assert sup.measured_load_w == pytest.approx(46.0)
+    assert v.action == DESAT and v.rule is Rule.ENERGY_RESERVE and "46.0 W" in v.detail  # dump the held momentum
+    # the former threshold (20 % of the limit) ignored the measurement at these wheel speeds
+    old = Supervisor(DEFAULT_SPEC, SupervisorConfig(wheel_load_fraction=0.2))
+    for t, e in ((NOW - 20.0, 60.92e3), (NOW, 60e3)):
+        tel = example_telemetry(t, battery_charge_j=np.float64(e), **kw)
+        v = old.review(tel, action_mask(tel), CHARGE)
+    assert v.action == CHARGE and v.rule is Rule.NONE
