@@ -123,6 +123,7 @@ def test_eval_cli_prints_baselines_beside_the_policy(tmp_path):
     assert [b["policy"] for b in data["baselines"]] == [
         "random+supervisor",
         "greedy+supervisor",
+        "earliest+supervisor",
         "resource-greedy+supervisor",
     ]
     assert all(b["per_episode"]["return"] for b in data["baselines"])
@@ -140,7 +141,7 @@ def test_baselines_command_writes_the_table(tmp_path):
     assert res.exit_code == 0, res.output
     data = json.loads((tmp_path / "baselines.json").read_text())
     assert [(r["policy"], r["supervisor"]) for r in data["rows"]][:2] == [("random", False), ("random", True)]
-    assert len(data["rows"]) == 8 and "| single | spread | yes |" in (tmp_path / "baselines.md").read_text()
+    assert len(data["rows"]) == 10 and "| single | earliest | yes |" in (tmp_path / "baselines.md").read_text()
 
 
 @pytest.mark.slow

@@ -288,6 +288,7 @@ def test_ray_evaluation_equals_single_process_for_every_factory_policy(local_ray
     assert [b["policy"] for b in on_ray["baselines"]] == [
         "random+supervisor",
         "greedy+supervisor",
+        "earliest+supervisor",
         "resource-greedy+supervisor",
     ]
     from ground.evaluate import evaluate
