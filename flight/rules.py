@@ -2,8 +2,8 @@
 
 ``eomarl-flight --rule-policy greedy`` runs :class:`GreedyPolicy` instead of a bundle: a
 policy-free smoke test of the whole link (SITL harness bring-up, benchmarks, deployment
-checks). ``greedy``, ``spread``, ``resource-greedy`` and ``claim-greedy`` (eomarl-v2: intent
-sharing) are the rule policies of
+checks). Every rule but ``random`` (:data:`interfaces.baselines.ALL_RULE_NAMES`; ``claim-greedy`` reads
+eomarl-v2 intent claims) is a rule policy of
 :mod:`interfaces.baselines` (:class:`~interfaces.baselines.RulePolicy`), so their decisions
 equal the baselines' in the simulator. On board the zero-time guard is off: a decision may be
 asked for again at the same mission time (a re-sent or re-timed request), which the guard would

@@ -36,7 +36,7 @@ def evaluate(
 ) -> dict:
     """Run ``episodes`` episodes; per-episode arrays and mean/std of the headline metrics.
 
-    ``policy_or_name``: a rule name (``random``, ``greedy``, ``spread``, ``resource-greedy``),
+    ``policy_or_name``: a rule name (:data:`interfaces.baselines.ALL_RULE_NAMES`),
     ``bundle:PATH``, ``checkpoint:RUN``, a run directory (``which`` checkpoint), a
     :class:`LoadedPolicy` or a function ``(obs, mask) -> actions``. ``scenario`` defaults to the
     run's own scenario. ``supervisor``: pass every action through the flight supervisor with

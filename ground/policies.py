@@ -29,15 +29,14 @@ import numpy as np
 
 from flight.config import SupervisorConfig
 from ground.supervised import supervised
-from interfaces.baselines import ALL_RULE_NAMES, rule_policy
+from interfaces.baselines import ALL_RULE_NAMES, INTENT_RULE_NAMES, RULE_CHOICES, rule_policy
 from interfaces.observation import ObservationSpec
 from sim.config import ConfigError
 from sim.core import VectorConstellation
 from sim.rollout import PolicyFactory, PolicyFn
 
-POLICY_HELP = (
-    "random | greedy | earliest | spread | resource-greedy | claim-greedy (eomarl-v2) | bundle:PATH | checkpoint:RUN"
-)
+POLICY_HELP = f"{RULE_CHOICES} | {' | '.join(INTENT_RULE_NAMES)} (eomarl-v2) | bundle:PATH | checkpoint:RUN"
+"""What a ``--policy`` option accepts (the rules of :data:`interfaces.baselines.ALL_RULE_NAMES`, bundles, runs)."""
 
 
 def parse_policy(name: str) -> tuple[str, str]:

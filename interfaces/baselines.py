@@ -50,6 +50,10 @@ INTENT_RULE_NAMES = ("claim-greedy",)
 """Rules that read intent claims (eomarl-v2 observations only)."""
 ALL_RULE_NAMES = RULE_NAMES + INTENT_RULE_NAMES
 """Names accepted by :func:`rule_policy`."""
+RULE_CHOICES = " | ".join(RULE_NAMES)
+"""The rule names as command-line help lists them (``random | greedy | ...``)."""
+ALL_RULE_CHOICES = " | ".join(ALL_RULE_NAMES)
+"""Every rule name, intent rules included, as command-line help lists them."""
 
 
 def random_actions(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:

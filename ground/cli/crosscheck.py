@@ -17,6 +17,7 @@ import typer
 from rich.markup import escape
 
 from ground.cli.common import console, friendly, input_dir, number, output_dir
+from interfaces.baselines import RULE_CHOICES
 
 crosscheck_app = typer.Typer(
     help="Cross-check the simulator against Basilisk / BSK-RL (needs eomarl[bsk]).", no_args_is_help=True
@@ -125,8 +126,7 @@ def transfer_command(
     policy: list[str] = typer.Option(
         None,
         "--policy",
-        help="random | greedy | earliest | spread | resource-greedy (repeatable; "
-        "default random and greedy, plus the bundle when --bundle is given)",
+        help=f"{RULE_CHOICES} (repeatable; default random and greedy, plus the bundle when --bundle is given)",
     ),
     bundle: Path = typer.Option(None, "--bundle", help="policy bundle directory (eomarl export)"),
     seed: int = typer.Option(0, help="first episode seed"),
@@ -203,7 +203,7 @@ def table_command(
     policy: list[str] = typer.Option(
         None,
         "--policy",
-        help="rules (random | greedy | earliest | spread | resource-greedy; repeatable; default random and greedy)",
+        help=f"rules ({RULE_CHOICES}; repeatable; default random and greedy)",
     ),
     episodes: int = typer.Option(5, min=1, help="episodes per row"),
     seed: int = typer.Option(0, help="first episode seed"),

@@ -15,6 +15,7 @@ import typer
 from rich.table import Table
 
 from ground.cli.common import console, number, output_file, task_progress
+from interfaces.baselines import RULE_CHOICES
 from interfaces.errors import EomarlError
 
 sim_app = typer.Typer(help="Inspect and run the simulator.", no_args_is_help=True)
@@ -87,9 +88,7 @@ def sim_info(
 @sim_app.command("rollout")
 def sim_rollout(
     scenario: str = typer.Argument(..., help="preset name or .toml file"),
-    policy: list[str] = typer.Option(
-        ["random"], help="random | greedy | earliest | spread | resource-greedy (repeat to compare)"
-    ),
+    policy: list[str] = typer.Option(["random"], help=f"{RULE_CHOICES} (repeat to compare)"),
     episodes: int = typer.Option(4, help="episodes per policy (>= 1)"),
     seed: int = typer.Option(0),
     num_envs: int = typer.Option(0, help="parallel envs (0: one per episode)"),

@@ -25,6 +25,7 @@ from ground.cli.common import (
     task_progress,
 )
 from ground.rl.algo_names import ALGOS
+from interfaces.baselines import ALL_RULE_CHOICES
 
 _friendly = friendly("the last checkpoint is intact; continue with --resume")
 
@@ -167,8 +168,7 @@ def eval_command(
         None,
         "--baseline",
         "--policy",
-        help="instead of a run: random | greedy | earliest | spread | resource-greedy | claim-greedy | bundle:PATH | "
-        "checkpoint:RUN",
+        help=f"instead of a run: {ALL_RULE_CHOICES} | bundle:PATH | checkpoint:RUN",
     ),
     baselines: bool = typer.Option(False, "--baselines", help="also play every rule baseline on the same episodes"),
     supervisor: bool = typer.Option(False, "--supervisor", help="pass every action through the flight supervisor"),

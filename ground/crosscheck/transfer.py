@@ -44,7 +44,7 @@ STAT_KEYS = ("return", "unique_captures", "failures", "steps")
 
 def make_factory(name: str, seed: int = 0, bundle: Path | None = None) -> PolicyFactory:
     """The factory (:func:`ground.policies.policy_factory`, seeded with ``seed``) of a rule
-    (``random`` | ``greedy`` | ``spread`` | ``resource-greedy``), ``bundle:PATH``, or ``bundle``
+    (:data:`interfaces.baselines.RULE_NAMES`), ``bundle:PATH``, or ``bundle``
     (needs ``bundle``: a policy-bundle directory). Its policy takes observations with or without
     the env axis, so the same factory plays our episode and, built for that env, BSK-RL's."""
     from ground.policies import parse_policy, policy_factory

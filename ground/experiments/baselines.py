@@ -1,6 +1,6 @@
 """Rule-baseline reference returns per condition (the horizontal lines of every curve).
 
-Each rule (random, greedy, spread, resource-greedy; :mod:`interfaces.baselines`) plays whole
+Each rule (:data:`interfaces.baselines.RULE_NAMES`) plays whole
 episodes of the condition's scenario (``episodes`` of them, seed 0, 16 parallel envs) through
 the one episode runner (:func:`sim.rollout.run_episodes`) and the one policy factory
 (:func:`ground.policies.policy_factory`), and the mean and std of the episode statistics are

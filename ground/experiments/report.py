@@ -4,7 +4,7 @@ Reads the sweep's ledger (``DIR/sweep.json``) and its trials' run directories an
 into ``DIR/report/`` (the files of :mod:`.aggregate`):
 
 - ``summary.csv``: per condition x algorithm, the final return mean ± std and 95 % CI over
-  seeds, the rule baselines (random, greedy, spread, resource-greedy) of the condition's scenario
+  seeds, the rule baselines (every rule of interfaces.baselines.RULE_NAMES) of the condition's scenario
   beside it;
 - ``curves.csv``, ``baselines.csv``, ``runs.csv``, ``run_curves/``;
 - ``learning_curves.png``: mean ± std over seeds against env steps, a panel per scenario,
