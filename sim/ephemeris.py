@@ -25,6 +25,8 @@ from datetime import UTC, datetime
 
 import numpy as np
 
+from sim.kernels.ephemeris import sun_vectors
+
 
 def julian_date(epoch_utc: str) -> float:
     """Julian date of an ISO-8601 UTC time string (e.g. ``2024-07-01T00:00:00``)."""
@@ -91,17 +93,11 @@ def sun_position(jd: float | np.ndarray, frame: np.ndarray | None = None) -> tup
     """Earth->Sun unit vector (..., 3) as :func:`sun_direction_eci` and the Earth-Sun distance [AU] (...),
     Vallado (2013) Algorithm 29: r = 1.000140612 - 0.016708617 cos M - 0.000139589 cos 2M (M the Sun's
     mean anomaly; 0.983 AU in early January, 1.017 AU in early July)."""
-    t = (np.asarray(jd, dtype=np.float64) - 2451545.0) / 36525.0
-    mean_long = np.deg2rad(280.460 + 36000.771 * t)
-    mean_anom = np.deg2rad(357.5291092 + 35999.05034 * t)
-    ecl_long = mean_long + np.deg2rad(
-        1.914666471 * np.sin(mean_anom) + 0.019994643 * np.sin(2 * mean_anom) - 1.396971 * t
-    )
-    obliquity = np.deg2rad(23.439291)  # mean obliquity of J2000
-    sin_long = np.sin(ecl_long)
-    sun = np.stack([np.cos(ecl_long), np.cos(obliquity) * sin_long, np.sin(obliquity) * sin_long], axis=-1)
-    distance_au = 1.000140612 - 0.016708617 * np.cos(mean_anom) - 0.000139589 * np.cos(2 * mean_anom)
-    return (sun if frame is None else sun @ np.asarray(frame).T), distance_au
+    jd = np.asarray(jd, dtype=np.float64)
+    axes = np.eye(3) if frame is None else np.ascontiguousarray(frame, dtype=np.float64)
+    sun, distance_au = np.empty((jd.size, 3)), np.empty(jd.size)
+    sun_vectors(np.ascontiguousarray(jd.reshape(-1)), axes, sun, distance_au)  # one compiled pass
+    return sun.reshape(jd.shape + (3,)), distance_au.reshape(jd.shape)
 
 
 def solar_flux_scale(distance_au: float | np.ndarray) -> np.ndarray:

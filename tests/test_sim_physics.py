@@ -133,7 +133,7 @@ def test_common_rate_states_match_the_direct_form():
 
 
 def test_closed_form_track_terms_match_the_vector_model():
-    from sim.access import _Passes
+    from sim.kernels.access import track_terms
 
     orbits = CircularOrbits(
         np.array([6.878e6, 7.2e6]), np.deg2rad([97.4, 53.0]), np.array([0.3, 2.0]), np.array([0.1, 4.0]), 0.7
@@ -144,7 +144,9 @@ def test_closed_form_track_terms_match_the_vector_model():
     q = rng.normal(size=(50, 3))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     t = rng.uniform(0.0, 12000.0, 50)
-    pq, dpq, w2, triple = _Passes.of(p, rows, q).terms(t, geometry=True)
+    consts = [np.asarray(getattr(p, k))[rows] for k in ("u0", "ud", "l0", "ld", "ci", "si")]
+    terms = [track_terms(*(c[j] for c in consts), *q[j], t[j]) for j in range(t.size)]
+    pq, dpq, w2, triple = (np.array(v) for v in zip(*terms, strict=True))
     sub = type(p)(**{k: np.asarray(v)[rows] for k, v in p.__dict__.items()})
     r, dr = ecef_unit_and_rate(sub, t)
     np.testing.assert_allclose(pq, np.sum(r * q, axis=1), atol=1e-12)
