@@ -220,11 +220,15 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         w_open, w_close, w_tgt, count = target_windows(self._params, pts, self._cos_img, self._duration)
         if w_open.shape[1] > self.w_open.shape[2]:
             self._grow_windows(max(w_open.shape[1], int(self.w_open.shape[2] * 1.5)))
-        width = self.w_open.shape[2]
-        pad = ((0, 0), (0, width - w_open.shape[1]))
-        self.w_open[envs] = np.pad(w_open, pad, constant_values=np.inf).reshape(m, n, width)
-        self.w_close[envs] = np.pad(w_close, pad, constant_values=np.inf).reshape(m, n, width)
-        self.w_tgt[envs] = np.pad(w_tgt, pad, constant_values=-1).reshape(m, n, width)
+        used = w_open.shape[1]  # the slots past it stay empty (+inf, target -1)
+        for packed, state, fill in (
+            (w_open, self.w_open, np.inf),
+            (w_close, self.w_close, np.inf),
+            (w_tgt, self.w_tgt, -1),
+        ):
+            rows = np.full((m, n, state.shape[2]), fill, dtype=state.dtype)
+            rows[:, :, :used] = packed.reshape(m, n, used)
+            state[envs] = rows
         self.w_count[envs] = count.reshape(m, n)
 
         sat = self.sat

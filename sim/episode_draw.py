@@ -17,8 +17,8 @@ from sim.opportunities import tile_params
 from sim.orbit import OrbitParams
 from sim.stations import target_unit_vectors
 
-RESET_CHUNK_ROWS = 32
-"""Satellite rows per vectorised window computation (keeps the arrays in cache)."""
+RESET_CHUNK_ROWS = 128
+"""Satellite rows per window computation and packing (keeps the packed arrays in cache)."""
 
 
 def draw_episode(cfg: ScenarioConfig, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -68,6 +68,11 @@ def target_windows(
     width = max(p[0].shape[1] for p in parts)
 
     def cat(i, fill):
-        return np.concatenate([np.pad(p[i], ((0, 0), (0, width - p[i].shape[1])), constant_values=fill) for p in parts])
+        out = np.full((m * n, width), fill, dtype=parts[0][i].dtype)
+        lo = 0
+        for p in parts:
+            out[lo : lo + p[i].shape[0], : p[i].shape[1]] = p[i]
+            lo += p[i].shape[0]
+        return out
 
     return cat(0, np.inf), cat(1, np.inf), cat(2, -1), np.concatenate([p[3] for p in parts])
