@@ -65,6 +65,36 @@ def test_windows_of_mixed_inclinations_equal_each_inclination_alone():
     assert mixed.row.size > 100
 
 
+def test_a_formation_shares_crossings_and_each_member_keeps_its_own_windows():
+    # four satellites 12 m apart: inclinations differ by ~1e-9, so the window scan seeds them all from one
+    # set of crossing terms (sim.kernels.access.SHARED_INCLINATION); each must still get the windows it
+    # gets alone (seeded from its own crossings), to the Newton refinement's float floor
+    env = VectorConstellation("cluster", num_envs=1, seed=0)
+    p = env._params
+    assert 0 < np.ptp(p.si) < 1e-7  # the case this pins: not equal, but shared
+    rng = np.random.default_rng(6)
+    z, lon = rng.uniform(-1, 1, 800), rng.uniform(0, 2 * np.pi, 800)
+    pts = np.stack([np.sqrt(1 - z * z) * np.cos(lon), np.sqrt(1 - z * z) * np.sin(lon), z], -1)[None]
+    together = point_windows(p, pts, np.zeros(env.n, dtype=np.int64), env._cos_img, 0.0, 11400.0)
+    for r in range(env.n):
+        one = type(p)(**{k: np.asarray(v)[r : r + 1] for k, v in p.__dict__.items()})
+        alone = point_windows(one, pts, np.zeros(1, dtype=np.int64), env._cos_img, 0.0, 11400.0)
+        sel = together.row == r
+        assert np.array_equal(alone.point, together.point[sel])
+        np.testing.assert_allclose(alone.open_s, together.open_s[sel], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(alone.close_s, together.close_s[sel], rtol=0, atol=1e-8)
+    assert together.row.size > 100 * env.n
+    # consecutive rows of one point set with different inclinations must not share them
+    orb = CircularOrbits(np.full(2, R_EARTH_M + 500e3), np.deg2rad([50.0, 97.4]), np.zeros(2), np.zeros(2), 0.3)
+    both = point_windows(orb.params(), pts, np.zeros(2, dtype=np.int64), env._cos_img, 0.0, 11400.0)
+    for r in range(2):
+        alone = point_windows(
+            orb.take(np.array([r])).params(), pts, np.zeros(1, dtype=np.int64), env._cos_img, 0.0, 11400.0
+        )
+        assert np.array_equal(alone.point, both.point[both.row == r])
+        assert np.array_equal(alone.open_s, both.open_s[both.row == r])
+
+
 @pytest.mark.slow
 def test_trajectory_digest_is_reproducible_and_sees_a_changed_seed():
     bench = _bench()

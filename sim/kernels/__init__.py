@@ -7,6 +7,10 @@ order as their array form, with IEEE arithmetic (no ``fastmath``) and one core (
 the trajectories are those of the array code bit for bit. The one exception to "everything inside":
 ``arctan2`` comes from numpy's vector loop between two kernels (numba's libm ``atan2`` differs from
 numpy's SIMD one in the last bit for a few per cent of arguments; ``sin``, ``cos`` and ``sqrt`` agree).
+The access-window kernel (:mod:`sim.kernels.access`) and the Sun kernel (:mod:`sim.kernels.ephemeris`)
+replaced array code outright rather than mirroring it: their ``arctan`` is libm's, not numpy's SIMD loop,
+and formation members share one set of crossing seeds, so window edges moved by up to ~1e-10 s against
+the array form they replaced (its tests pin them against a brute-force scan instead).
 The pointing, rotation, slew-timing and wheel-energy cores (:mod:`sim.kernels.pointing`,
 :mod:`sim.kernels.slew`) are the one implementation of their formulas: the array functions of
 :mod:`sim.attitude` and :mod:`sim.wheel_power` call them elementwise (``numba.vectorize``) or in loops
