@@ -86,7 +86,12 @@ def _before_after_text(sim: dict) -> str:
         f" Against the baseline tree in the same run (B = {ba['num_envs']}, best of {ba['rounds']} alternating "
         f"rounds, per CPU s): stepping × {r['agent_decisions_per_cpu_s']:.2f}, with resets × "
         f"{r['agent_decisions_per_cpu_s_resets_included']:.2f}; seeded trajectories identical: "
-        f"{ba['trajectories_identical']}."
+        f"{ba['trajectories_identical']}"
+        + (
+            "."
+            if ba["trajectories_identical"]
+            else " (the change alters floating-point results: docs/constellations.md says how)."
+        )
     )
 
 
