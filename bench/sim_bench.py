@@ -11,7 +11,9 @@ as a whole. Baseline: the same model stepped as B separate single-env simulators
 
 ``BENCH_SIM_BASELINE=DIR`` (a checkout of an earlier commit) adds a before/after comparison at
 B = 1024: both trees measured alternately, twice each, in the same run, by this file's harness
-(``before_after``), and their seeded trajectories compared bit for bit (:func:`trajectory_digest`).
+(``before_after``), their seeded trajectories compared bit for bit (:func:`trajectory_digest`) and, for
+a change that moves floating-point results, the returns, captures and lengths of seeded rule episodes
+(:func:`rule_episodes`) compared too.
 """
 
 from __future__ import annotations
@@ -129,6 +131,28 @@ def trajectory_digest(scenario: str = SCENARIO, num_envs: int = 8, steps: int = 
     return digest.hexdigest()
 
 
+RULE_CHECK = (
+    ("cluster", "cluster-random", "single-random-wheels", "walker-random", "cluster-limited-battery"),
+    ("random", "greedy", "earliest"),
+    8,
+)
+"""(scenarios, rules, episodes) of :func:`rule_episodes`: binding resources (random wheels, small battery) included."""
+
+
+def rule_episodes() -> dict[str, dict[str, list]]:
+    """Return, captures and length of seeded rule episodes (:data:`RULE_CHECK`), per "scenario/rule": what a
+    change that moves floating-point results (and so the digests) must leave unchanged in play."""
+    from sim.rollout import run_episodes
+
+    scenarios, rules, episodes = RULE_CHECK
+    out = {}
+    for scenario in scenarios:
+        for rule in rules:
+            stats = run_episodes(scenario, rule, episodes=episodes, seed=0)
+            out[f"{scenario}/{rule}"] = {k: np.asarray(stats[k]).tolist() for k in ("return", "captures", "steps")}
+    return out
+
+
 def _run(env, steps: int, rng) -> tuple[float, float, int, float]:
     """Step ``env`` with a random masked policy: (wall s, simulated s, episodes finished, their mean length)."""
     from interfaces.baselines import random_actions
@@ -197,10 +221,22 @@ def _before_after(baseline: Path, rounds: int = 2) -> dict:
         for scenario in (SCENARIO, "walker16")
         for side, tree in (("before", baseline), ("after", here))
     }
+    episodes = {
+        side: _subprocess(0, 0, tree=tree, call="rule_episodes()")
+        for side, tree in (("before", baseline), ("after", here))
+    }
+    same = [k for k in episodes["after"] if episodes["before"].get(k) == episodes["after"][k]]
     return {
         "baseline_tree": str(baseline),
         "trajectory_digests": digests,
         "trajectories_identical": all(digests[f"before:{s}"] == digests[f"after:{s}"] for s in (SCENARIO, "walker16")),
+        "rule_episodes": {
+            "check": {"scenarios": RULE_CHECK[0], "rules": RULE_CHECK[1], "episodes": RULE_CHECK[2]},
+            "identical": len(same) == len(episodes["after"]),
+            "identical_rows": len(same),
+            "rows": len(episodes["after"]),
+            "differing": sorted(set(episodes["after"]) - set(same)),
+        },
         "num_envs": 1024,
         "rounds": rounds,
         "best_of_rounds": best,

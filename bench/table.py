@@ -86,12 +86,20 @@ def _before_after_text(sim: dict) -> str:
         f" Against the baseline tree in the same run (B = {ba['num_envs']}, best of {ba['rounds']} alternating "
         f"rounds, per CPU s): stepping × {r['agent_decisions_per_cpu_s']:.2f}, with resets × "
         f"{r['agent_decisions_per_cpu_s_resets_included']:.2f}; seeded trajectories identical: "
-        f"{ba['trajectories_identical']}"
-        + (
-            "."
-            if ba["trajectories_identical"]
-            else " (the change alters floating-point results: docs/constellations.md says how)."
-        )
+        f"{ba['trajectories_identical']}" + ("." if ba["trajectories_identical"] else _rule_episodes_text(ba))
+    )
+
+
+def _rule_episodes_text(ba: dict) -> str:
+    """Where the digests differ: whether the seeded rule episodes still play the same."""
+    check = ba.get("rule_episodes")
+    if not check:
+        return " (the change alters floating-point results: docs/constellations.md says how)."
+    c = check["check"]
+    return (
+        f" (the change alters floating-point results); seeded rule episodes with the same return, captures and "
+        f"length: {check['identical_rows']} of {check['rows']} scenario-rule rows ({len(c['rules'])} rules x "
+        f"{len(c['scenarios'])} scenarios x {c['episodes']} episodes)."
     )
 
 

@@ -17,3 +17,13 @@ def test_readme_section_is_current():
     readme = (table.ROOT / "README.md").read_text()
     section = readme.split(table.START, 1)[1].split(table.END, 1)[0]
     assert section.strip() == table.render().strip()
+
+
+def test_changed_digests_come_with_the_rule_episode_check():
+    ratios = {"agent_decisions_per_cpu_s": 1.1, "agent_decisions_per_cpu_s_resets_included": 1.4}
+    ba = {"num_envs": 1024, "rounds": 2, "after_over_before": ratios, "trajectories_identical": False}
+    check = {"scenarios": ["cluster"] * 5, "rules": ["random", "greedy", "earliest"], "episodes": 8}
+    ba["rule_episodes"] = {"check": check, "identical": False, "identical_rows": 14, "rows": 15}
+    text = table._before_after_text({"before_after": ba})
+    assert "14 of 15 scenario-rule rows (3 rules x 5 scenarios x 8 episodes)" in text
+    assert table._before_after_text({"before_after": {**ba, "trajectories_identical": True}}).endswith("True.")
