@@ -138,3 +138,25 @@ def test_select_equals_np_where():
     column = rng.random((6, 1)) < 0.5
     assert np.array_equal(select(column, a, b), np.where(column, a, b))
     assert np.array_equal(select(mask, a, 0.0), np.where(mask, a, 0.0))
+
+
+def test_windows_past_the_first_guess_of_their_count_are_all_returned():
+    # 60 points over 10 days: ~2,700 windows, past point_windows' first allocation (1024), so the scan
+    # counts past the arrays' end and runs again with room; every window must come back, as it does when
+    # each half of the points is scanned alone
+    orb = CircularOrbits(np.full(1, R_EARTH_M + 500e3), np.deg2rad([50.0]), np.zeros(1), np.zeros(1), 0.3)
+    rng = np.random.default_rng(9)
+    z, lon = rng.uniform(-0.7, 0.7, 60), rng.uniform(0, 2 * np.pi, 60)
+    pts = np.stack([np.sqrt(1 - z * z) * np.cos(lon), np.sqrt(1 - z * z) * np.sin(lon), z], -1)[None]
+    cos_l = float(np.cos(np.deg2rad(15.0)))
+    group = np.zeros(1, dtype=np.int64)
+    whole = point_windows(orb.params(), pts, group, cos_l, 0.0, 864000.0)
+    assert whole.row.size > 1024
+    halves = [
+        point_windows(orb.params(), pts[:, sl], group, cos_l, 0.0, 864000.0) for sl in (slice(0, 30), slice(30, 60))
+    ]
+    assert whole.row.size == sum(h.row.size for h in halves)
+    first = whole.point < 30
+    np.testing.assert_array_equal(whole.open_s[first], halves[0].open_s)
+    np.testing.assert_array_equal(whole.close_s[~first], halves[1].close_s)
+    np.testing.assert_array_equal(whole.point[~first] - 30, halves[1].point)
