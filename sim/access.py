@@ -68,13 +68,7 @@ def point_windows(
         if count <= capacity:
             break
         capacity = count  # counted past the arrays' end: once more with room for every window
-    r_c, p_c, t_open, t_close = (v[:count] for v in out)
-    # the same pass found from both branches (near the apex): keep one
-    order = np.lexsort((t_open, p_c, r_c))
-    r_c, p_c, t_open, t_close = r_c[order], p_c[order], t_open[order], t_close[order]
-    dup = np.zeros(r_c.shape, dtype=bool)
-    dup[1:] = (r_c[1:] == r_c[:-1]) & (p_c[1:] == p_c[:-1]) & (t_open[1:] < t_close[:-1] + 1e-6)
-    return Windows(r_c[~dup], p_c[~dup], t_open[~dup], t_close[~dup])
+    return Windows(*(v[:count] for v in out))  # sorted, each pass once (the kernel)
 
 
 def _take(p: OrbitParams, rows: np.ndarray) -> OrbitParams:

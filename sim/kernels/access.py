@@ -95,9 +95,10 @@ def scan_windows(
 ):  # fmt: skip
     """Every visibility window of every point for every satellite row (orbit constants (R,) each, point
     sets ``points`` (G, P, 3), row r sees set ``row_group[r]``) overlapping [t_start, t_end] [s], written
-    to the ``out_*`` arrays in the order found; returns how many there are (past the arrays' capacity
-    only counted: call again with room for them). A pass found from both branches (near the apex)
-    appears twice: the caller drops the copy."""
+    to the ``out_*`` arrays sorted by (row, point, open); returns how many there are (past the arrays'
+    capacity only counted: call again with room for them). A pass found from both branches (near the
+    apex) is kept once: of a point's windows sorted by open time, one that opens before the previous one
+    closes (+1 us) is that pass again."""
     lam = np.arccos(cos_lambda)
     n_pts = points.shape[1]
     lon = np.empty(n_pts)
@@ -107,6 +108,9 @@ def scan_windows(
     pad = 2.0 * lam / ud.min() + 60.0
     near_sin = np.sin(lam * 1.15 + np.deg2rad(0.3))
     c2 = cos_lambda**2
+    # one point's windows before they are sorted: at most one per branch and revolution of the interval
+    slots = 2 * (int(ud.max() * (t_end - t_start + 2.0 * pad) / TWO_PI) + 3)
+    p_open, p_close = np.empty(slots), np.empty(slots)
     capacity = out_row.shape[0]
     count = 0
     last_group, last_si, last_ci = -1, np.nan, np.nan
@@ -123,6 +127,7 @@ def scan_windows(
         lon_step = np.float32(ldr * 2 * np.pi / udr)  # crossing longitude shift per revolution
         for p in range(n_pts):
             qx, qy, qz = points[g, p, 0], points[g, p, 1], points[g, p, 2]
+            found = 0
             for side in range(2):
                 lim = limit[p, side]
                 if lim < 0:
@@ -169,8 +174,21 @@ def scan_windows(
                     mid, _, _, _ = track_terms(u0r, udr, l0r, ldr, cir, sir, qx, qy, qz, 0.5 * (t_open + t_close))
                     if not mid > cos_lambda:
                         continue
-                    if count < capacity:
-                        out_row[count], out_point[count] = r, p
-                        out_open[count], out_close[count] = t_open, t_close
-                    count += 1
+                    p_open[found], p_close[found] = t_open, t_close
+                    found += 1
+            # sort by open time (insertion: a handful, stable), drop the second finding of a pass, write
+            for j in range(1, found):
+                o, c = p_open[j], p_close[j]
+                m = j
+                while m > 0 and p_open[m - 1] > o:
+                    p_open[m], p_close[m] = p_open[m - 1], p_close[m - 1]
+                    m -= 1
+                p_open[m], p_close[m] = o, c
+            for j in range(found):
+                if j > 0 and p_open[j] < p_close[j - 1] + 1e-6:
+                    continue
+                if count < capacity:
+                    out_row[count], out_point[count] = r, p
+                    out_open[count], out_close[count] = p_open[j], p_close[j]
+                count += 1
     return count
