@@ -5,8 +5,7 @@ once per point set and inclination, reused by every row that shares them), the f
 prefilter over the revolutions of the interval, and for each surviving candidate the great-circle
 model, its quadratic window edges and the Newton refinement on the exact track. No candidate array
 is ever formed, so a reset's cost is the arithmetic of the passes, not the memory traffic of a
-(row, point, branch, revolution) grid. The scalar formulas are those the array form used, in the
-same order (IEEE arithmetic, no ``fastmath``).
+(row, point, branch, revolution) grid. IEEE arithmetic (no ``fastmath``), one core.
 """
 
 from __future__ import annotations
