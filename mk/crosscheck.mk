@@ -14,7 +14,7 @@ BSK_PROJECT_DEPS := "numpy>=1.26" "gymnasium>=1.0" "pettingzoo>=1.24" "pydantic>
 CROSSCHECK_EPISODES ?= 3
 CROSSCHECK_BUNDLE ?=
 
-.PHONY: bsk-venv crosscheck crosscheck-physics crosscheck-table crosscheck-transfer crosscheck-test crosscheck-report
+.PHONY: bsk-venv crosscheck crosscheck-physics crosscheck-slew crosscheck-table crosscheck-transfer crosscheck-test crosscheck-report
 
 bsk-venv: $(BSK_STAMP)
 
@@ -35,6 +35,10 @@ crosscheck-physics: $(BSK_STAMP)
 	BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) $(BSK_BIN)/python -m ground.cli.crosscheck physics \
 		--scenario single --scenario cluster --scenario walker $(foreach f,$(CROSSCHECK_ORBITS),--scenario $(f))
 
+# closed-loop slews (MRP steering + rate servo, saturating wheels) in Basilisk against our steering kernel
+crosscheck-slew: $(BSK_STAMP)
+	BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) $(BSK_BIN)/python -m ground.cli.crosscheck slew
+
 # the transfer table over every paper scenario (resumes: rows already in transfer_table.json are skipped)
 crosscheck-table: $(BSK_STAMP)
 	BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) nice $(BSK_BIN)/python -m ground.cli.crosscheck table \
@@ -51,8 +55,8 @@ crosscheck-test: $(BSK_STAMP)
 	BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) $(BSK_BIN)/python -m pytest -q -p no:cacheprovider \
 		tests/test_crosscheck.py tests/test_crosscheck_bsk.py
 
-# the full cross-check: physics tables/plot, transfer table, then the tests (bsk-gated ones run here)
-crosscheck: crosscheck-physics crosscheck-transfer crosscheck-test
+# the full cross-check: physics tables/plot, slews, transfer table, then the tests (bsk-gated ones run here)
+crosscheck: crosscheck-physics crosscheck-slew crosscheck-transfer crosscheck-test
 
 # rebuild markdown + plot from the committed JSON (main venv, no Basilisk)
 crosscheck-report: $(STAMP)

@@ -108,7 +108,8 @@ def momentum_transfer_time_s(
     must follow its component's whole excursion over [0, theta] (theta <= pi: at most one turning
     point inside): the time is the largest total variation over u_max. With resting wheels this is 0;
     from (3000, -3000, 3000) rpm Basilisk's torque-saturated first sun slew takes ~100 s where the
-    bang-coast-bang alone says ~35 s.
+    bang-coast-bang alone says ~35 s. A lower bound: where it binds, the simulator integrates the
+    saturated steering loop instead (:mod:`sim.kernels.steering`, often 2-4 x longer).
     """
     par = dot(axis, h_from) * axis
     perp = h_from - par

@@ -87,6 +87,11 @@ class SatelliteConfig(_Strict):
         150.0, ge=0, description="attitude rate-servo gain P (BSK-RL servo_P; 0: no holding limit cycle) [N m s]"
     )
     control_step_s: float = Field(1.0, gt=0, description="attitude flight-software step (BSK-RL sim_rate) [s]")
+    rate_servo_integral_gain: float = Field(
+        5.0, ge=0, description="rate-servo integral gain Ki (BSK-RL servo_Ki; integral limit 0.2 / Ki) [N m]"
+    )
+    steering_gain_k1: float = Field(0.25, gt=0, description="MRP steering gain K1 (BSK-RL) [rad/s]")
+    steering_gain_k3: float = Field(3.0, ge=0, description="MRP steering gain K3 (BSK-RL) [rad/s]")
 
     @property
     def battery_capacity_j(self) -> float:

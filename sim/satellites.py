@@ -28,6 +28,11 @@ SAT_FIELDS = (
     "wheel_m2e",
     "image_bits",
     "storage_capacity_bits",
+    "steering_k1",
+    "steering_k3",
+    "servo_p",
+    "servo_ki",
+    "control_step_s",
 )
 """Per-satellite constants of :meth:`SatelliteArrays.step_constants`, in its row order."""
 
@@ -56,6 +61,11 @@ class SatelliteArrays:
     wheel_torque_limit: np.ndarray  # slew acceleration x largest inertia [N m] (BSK-RL u_max as we map it)
     hold_torque: np.ndarray  # (N, 3): mean |wheel torque| of the holding limit cycle [N m]
     hold_amplitude: np.ndarray  # (N, 3): the cycle's wheel-speed swing [rad/s]
+    steering_k1: np.ndarray  # MRP steering gains (sim.kernels.steering) [rad/s]
+    steering_k3: np.ndarray
+    servo_p: np.ndarray  # rate-servo gains: P [N m s], Ki [N m]
+    servo_ki: np.ndarray
+    control_step_s: np.ndarray  # flight-software step [s]
 
     def step_constants(self) -> np.ndarray:
         """The constants the task-start kernel reads, (len(SAT_FIELDS), N) float64 (:mod:`sim.kernels.tasking`)."""
@@ -103,6 +113,11 @@ class SatelliteArrays:
             wheel_torque_limit=u_max,
             hold_torque=hold,
             hold_amplitude=swing,
+            steering_k1=arr(lambda s: s.steering_gain_k1),
+            steering_k3=arr(lambda s: s.steering_gain_k3),
+            servo_p=arr(lambda s: s.rate_servo_gain_n_m_s),
+            servo_ki=arr(lambda s: s.rate_servo_integral_gain),
+            control_step_s=step,
         )
 
 

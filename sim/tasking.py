@@ -69,7 +69,10 @@ def start_tasks(env: VectorConstellation, act: np.ndarray) -> TaskStart:
     Per satellite that starts a task (compiled, :mod:`sim.kernels.tasking`): its pointing mode and frame
     (:meth:`sim.frames.FramesMixin._frames`), the eigen-axis rotation to it from the attitude now
     (:func:`sim.attitude.rotation_angle_axis`), the slew time, bang-coast-bang or longer where the wheels
-    must re-point much stored momentum (:func:`sim.attitude.momentum_transfer_time_s`), the peak rate,
+    must re-point much stored momentum (:func:`sim.attitude.momentum_transfer_time_s`; where that bound
+    exceeds the rest-to-rest time the wheels saturate, and the slew takes as long as BSK-RL's closed
+    steering loop needs to bring the pointing inside the tolerance, :mod:`sim.kernels.steering`, from the
+    boresight's smallest rotation, or the whole frame's for the Hill frame), the peak rate,
     the wheel speeds at the slew's start and end (a wheel reaching its limit fails the satellite), the
     slew's wheel motor energy, charged when it starts: settled -> spun up with the slew rate -> same
     rate at the new attitude -> settled at the new attitude (:func:`sim.wheel_power.path_energy_j`; a

@@ -118,6 +118,33 @@ def physics_command(
     console.print("wrote " + ", ".join(str(p) for p in paths))
 
 
+@crosscheck_app.command("slew")
+@_friendly
+def slew_command(
+    seed: int = typer.Option(0, help="seed of the random cases"),
+    out: Path = typer.Option(Path("results/crosscheck"), help="output folder (slew.json, slew.md)"),
+) -> None:
+    """Closed-loop slews in Basilisk against our steering-loop kernel: the time to the imaging tolerance."""
+    _check_common(seed=seed, out=out)
+    _require_bsk()
+    from ground.crosscheck.slew import run_slews, slew_cases, slew_markdown, write_slews
+
+    total = len(slew_cases(seed))
+
+    def say(row: dict) -> None:
+        console.print(
+            f"  {row['theta_deg']:5.1f} deg, wheels {[round(w) for w in row['wheel_rpm']]} rpm: Basilisk"
+            f" {row['bsk_s']:.0f} s, ours {row['closed_loop_s']:.0f} s (eigen-axis {row['eigen_axis_s']:.0f} s)"
+        )
+
+    console.print(f"[bold]{total} slews[/] in Basilisk and in our steering loop ...")
+    data = run_slews(seed, progress=say)
+    meta = {**_meta(), "seed": seed}
+    paths = write_slews(data, out, meta)
+    console.print(escape(slew_markdown(data, meta)))
+    console.print("wrote " + ", ".join(str(p) for p in paths))
+
+
 @crosscheck_app.command("transfer")
 @_friendly
 def transfer_command(

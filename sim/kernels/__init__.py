@@ -14,6 +14,7 @@ the array form they replaced (its tests pin them against a brute-force scan inst
 The pointing, rotation, slew-timing and wheel-energy cores (:mod:`sim.kernels.pointing`,
 :mod:`sim.kernels.slew`) are the one implementation of their formulas: the array functions of
 :mod:`sim.attitude` and :mod:`sim.wheel_power` call them elementwise (``numba.vectorize``) or in loops
-over flat columns. The compiled code is cached next to each module (``__pycache__``): the first import in
-a fresh checkout compiles it once.
+over flat columns. :mod:`sim.kernels.steering` integrates BSK-RL's closed attitude loop through a slew
+whose wheels saturate (the task-start kernel calls it for those slews only). The compiled code is cached
+next to each module (``__pycache__``): the first import in a fresh checkout compiles it once.
 """

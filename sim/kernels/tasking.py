@@ -21,9 +21,12 @@ from sim.kernels.slew import (
     slew_time,
     stretch_energy,
 )
+from sim.kernels.steering import boresight_turn, ready_time
 
 CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3  # sim.tasking's task kinds (that module imports them)
 IMAGE_STORE_TICKS = 1  # sim.tasking.IMAGE_STORE_TICKS
+SLEW_HORIZON_S = 1200.0
+"""A momentum-bound slew not inside the tolerance this long after it starts never is (its image never fires)."""
 
 
 @njit(cache=True, error_model="numpy")
@@ -93,7 +96,7 @@ def start(
 ):  # fmt: skip
     """Start the new tasks at the env times t0 (B,): slews, their wheel energy and limit check, completion
     times, and the task, mode and slew state (written in place). ``theta_raw``: the rotation angle from
-    ``c_now`` to ``c_new``; ``turn``: atan2(side, perp) per wheel; ``sat_f`` (11, N): per-satellite
+    ``c_now`` to ``c_new``; ``turn``: atan2(side, perp) per wheel; ``sat_f`` (16, N): per-satellite
     constants in the order of :data:`sim.satellites.SAT_FIELDS`; ``inertia``, ``hold_torque`` (N, 3)."""
     b, n = kind.shape
     for e in range(b):
@@ -101,6 +104,7 @@ def start(
             rate, accel, torque_max, settle, tolerance = sat_f[0, i], sat_f[1, i], sat_f[2, i], sat_f[3, i], sat_f[4, i]
             jw, w_limit, e2m, m2e = sat_f[5, i], sat_f[6, i], sat_f[7, i], sat_f[8, i]
             image_bits, capacity = sat_f[9, i], sat_f[10, i]
+            k1, k3, servo_p, servo_ki, step_s = sat_f[11, i], sat_f[12, i], sat_f[13, i], sat_f[14, i], sat_f[15, i]
             k = kind[e, i]
             is_capture = k == CAPTURE
             same = task_active[e, i] and k == task_kind[e, i] and tgt[e, i] == task_tgt[e, i]
@@ -110,6 +114,7 @@ def start(
             )
             theta = theta_raw[e, i] if repoint else 0.0
             transfer = 0.0  # no slew: the excursions are 0
+            rest_s, rest_peak = slew_time(theta, rate, accel), peak_rate(theta, rate, accel)
             if repoint:
                 variation = 0.0
                 cos_theta, sin_theta = np.cos(theta), np.sin(theta)
@@ -117,7 +122,17 @@ def start(
                     v = excursion(perp[r, e, i], side[r, e, i], theta, cos_theta, sin_theta, turn[r, e, i])
                     variation = np.maximum(variation, v)
                 transfer = variation / torque_max
-            rest_s, rest_peak = slew_time(theta, rate, accel), peak_rate(theta, rate, accel)
+                if transfer > rest_s and theta > tolerance:  # momentum-bound: the saturated steering loop
+                    # BSK-RL steers the boresight alone (locationPointing) except in the Hill frame (hillPoint)
+                    turn_angle, e0, e1, e2 = theta, axis[0, e, i], axis[1, e, i], axis[2, e, i]
+                    if new_mode[e, i] != HILL:
+                        turn_angle, e0, e1, e2 = boresight_turn(dcm_at(c_now, e, i), dcm_at(c_new, e, i))
+                    ready = ready_time(
+                        turn_angle, e0, e1, e2, h_now[0, e, i], h_now[1, e, i], h_now[2, e, i], inertia[i, 0],
+                        inertia[i, 1], inertia[i, 2], jw, torque_max, k1, k3, rate, servo_p, servo_ki, step_s,
+                        tolerance, SLEW_HORIZON_S,
+                    )  # fmt: skip
+                    transfer = np.maximum(transfer, ready * theta / (theta - tolerance))
             slew_s = np.maximum(rest_s, transfer)
             dur = slew_s + settle if theta > 1e-9 else 0.0
             peak = np.minimum(rest_peak, 2.0 * theta / np.maximum(slew_s, 1e-300))

@@ -1,0 +1,142 @@
+"""The closed-loop slew of BSK-RL's attitude flight software, integrated: Basilisk's MRP steering law, its
+``rateServoFullNonlinear`` rate servo and reaction wheels that saturate at u_max, from rest to a fixed frame.
+
+Where the wheels store much momentum, each degree the body turns re-points it, and the servo's gyroscopic
+feed-forward (omega* x H, with |H| up to ~45 N m s at 5000 rpm against u_max = 0.2 N m) saturates every wheel
+for most of the slew; the eigen-axis bound of :func:`sim.attitude.momentum_transfer_time_s` (each wheel at
+u_max along the shortest path) is then far below what the clipped control law achieves (a 62 deg slew from
+(3000, -3000, 3000) rpm: 72 s by the bound, 242 s in Basilisk 2.12.1). This module integrates that loop:
+
+- kinematics and dynamics (Schaub & Junkins, Analytical Mechanics of Space Systems, Eq. 3.165 and
+  Sec. 4.5): sigma' = B(sigma) omega / 4 for the attitude error sigma = sigma_B/R (MRP, reference fixed
+  in inertial space), I omega' = -omega x H - u and J_s (omega_i + Omega_i)' = u_i with
+  H = I omega + J_s (omega + Omega) (three wheels on the body axes, Basilisk's balanced-wheel model);
+- flight software (Basilisk ``mrpSteering``, ``rateServoFullNonlinear``, ``rwMotorTorque``; BSK-RL's
+  gains K1 = 0.25, K3 = 3, omega_max = 3 deg/s, P = 150 N m s, Ki = 5, integral limit 2 / Ki x 0.1):
+  every control step the commanded rate omega*_i = -(2 omega_max / pi) atan(pi / (2 omega_max)
+  (K1 sigma_i + K3 sigma_i^3)) and its body derivative, the servo torque
+  u = P (omega - omega*) + Ki z - omega* x H - I omega*' (z: the integrated rate error, each component
+  clipped to the limit) held for the step and clipped per wheel to +-u_max (Basilisk's
+  ``ReactionWheelStateEffector``), the dynamics integrated over the step with one RK4 step (Basilisk's
+  default integrator at BSK-RL's 1 s ``sim_rate``); MRPs switch to the shadow set at |sigma| > 1.
+
+Checked against Basilisk itself (``eomarl crosscheck slew``, results/crosscheck/slew.json): the time to
+the tolerance agrees within a few control steps from resting and from fast wheels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+INTEGRAL_LIMIT_FACTOR = 0.2
+"""BSK-RL's servo integral limit is 2 / Ki x 0.1 = this / Ki [rad]."""
+
+
+@njit(cache=True, error_model="numpy")
+def _derivatives(s0, s1, s2, w0, w1, w2, o0, o1, o2, u0, u1, u2, i0, i1, i2, js):
+    """Rates of (sigma, omega, Omega) under the wheel torques u [N m] (held), a 9-tuple."""
+    ss = s0 * s0 + s1 * s1 + s2 * s2
+    a = 1.0 - ss
+    ds0 = 0.25 * ((a + 2.0 * s0 * s0) * w0 + 2.0 * (s0 * s1 - s2) * w1 + 2.0 * (s0 * s2 + s1) * w2)
+    ds1 = 0.25 * (2.0 * (s1 * s0 + s2) * w0 + (a + 2.0 * s1 * s1) * w1 + 2.0 * (s1 * s2 - s0) * w2)
+    ds2 = 0.25 * (2.0 * (s2 * s0 - s1) * w0 + 2.0 * (s2 * s1 + s0) * w1 + (a + 2.0 * s2 * s2) * w2)
+    h0, h1, h2 = i0 * w0 + js * (w0 + o0), i1 * w1 + js * (w1 + o1), i2 * w2 + js * (w2 + o2)
+    dw0 = -(w1 * h2 - w2 * h1 + u0) / i0
+    dw1 = -(w2 * h0 - w0 * h2 + u1) / i1
+    dw2 = -(w0 * h1 - w1 * h0 + u2) / i2
+    return ds0, ds1, ds2, dw0, dw1, dw2, u0 / js - dw0, u1 / js - dw1, u2 / js - dw2
+
+
+@njit(cache=True, error_model="numpy")
+def _steering(s, k1, k3, w_max):
+    """MRP steering: the commanded rate omega*_i and its body derivative for one component ``s`` given
+    the MRP rate factor later (returns omega*_i and d omega*_i / d sigma_i)."""
+    c = 0.5 * np.pi / w_max
+    x = c * (k1 * s + k3 * s * s * s)
+    return -np.arctan(x) / c, -(3.0 * k3 * s * s + k1) / (x * x + 1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def boresight_turn(c_from, c_to):
+    """The smallest rotation (angle [rad], unit axis in the ``c_from`` body frame) that turns body +z (the
+    boresight of :func:`sim.kernels.pointing.frame`) of DCM ``c_from`` onto that of ``c_to`` (9-tuples, rows):
+    the error Basilisk's ``locationPointing`` steers out (it leaves the rotation about the boresight free)."""
+    t6, t7, t8 = c_to[6], c_to[7], c_to[8]
+    bx = c_from[0] * t6 + c_from[1] * t7 + c_from[2] * t8
+    by = c_from[3] * t6 + c_from[4] * t7 + c_from[5] * t8
+    bz = c_from[6] * t6 + c_from[7] * t7 + c_from[8] * t8
+    length = np.sqrt(bx * bx + by * by)  # |z x b|, z x b = (-by, bx, 0)
+    if length < 1e-12:
+        return (0.0 if bz > 0.0 else np.pi), 1.0, 0.0, 0.0
+    return np.arctan2(length, bz), -by / length, bx / length, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def ready_time(
+    theta, a0, a1, a2, h0, h1, h2, i0, i1, i2, js, u_max, k1, k3, w_max, p, ki, dt, tolerance, horizon
+):  # fmt: skip
+    """Time [s] after a slew from rest through ``theta`` [rad] about the unit body axis ``a`` (toward the
+    target frame) at which the attitude error is first inside ``tolerance`` [rad] on a control step
+    (``dt`` [s]); +inf where it is not within ``horizon`` [s]. ``h``: the wheels' momentum at the start, body
+    frame [N m s]; ``i``: principal inertia [kg m^2]; ``js`` wheel spin inertia [kg m^2]; ``u_max`` [N m];
+    the gains as in the module docstring (``w_max`` [rad/s], ``p`` [N m s], ``ki`` [N m])."""
+    q = -np.tan(0.25 * theta)  # sigma_B/R of the rotation from the target frame back to the body
+    s0, s1, s2 = q * a0, q * a1, q * a2
+    w0, w1, w2 = 0.0, 0.0, 0.0
+    o0, o1, o2 = h0 / js, h1 / js, h2 / js
+    z0, z1, z2 = 0.0, 0.0, 0.0
+    z_lim = INTEGRAL_LIMIT_FACTOR / ki if ki > 0.0 else 0.0
+    inside = np.tan(0.25 * tolerance)
+    steps = int(np.ceil(horizon / dt))
+    for k in range(steps):
+        ss = s0 * s0 + s1 * s1 + s2 * s2
+        if ss > 1.0:  # shadow set
+            s0, s1, s2, ss = -s0 / ss, -s1 / ss, -s2 / ss, 1.0 / ss
+        if ss < inside * inside:
+            return k * dt
+        c0, g0 = _steering(s0, k1, k3, w_max)
+        c1, g1 = _steering(s1, k1, k3, w_max)
+        c2, g2 = _steering(s2, k1, k3, w_max)
+        # body derivative of omega*: d omega*_i / d sigma_i x (B(sigma) omega* / 4)_i
+        a = 1.0 - ss
+        p0 = 0.25 * ((a + 2.0 * s0 * s0) * c0 + 2.0 * (s0 * s1 - s2) * c1 + 2.0 * (s0 * s2 + s1) * c2)
+        p1 = 0.25 * (2.0 * (s1 * s0 + s2) * c0 + (a + 2.0 * s1 * s1) * c1 + 2.0 * (s1 * s2 - s0) * c2)
+        p2 = 0.25 * (2.0 * (s2 * s0 - s1) * c0 + 2.0 * (s2 * s1 + s0) * c1 + (a + 2.0 * s2 * s2) * c2)
+        e0, e1, e2 = w0 - c0, w1 - c1, w2 - c2
+        if k > 0 and ki > 0.0:  # the servo's first call integrates nothing (dt = 0)
+            z0, z1, z2 = z0 + dt * e0, z1 + dt * e1, z2 + dt * e2
+            z0 = z0 * z_lim / np.abs(z0) if np.abs(z0) > z_lim else z0
+            z1 = z1 * z_lim / np.abs(z1) if np.abs(z1) > z_lim else z1
+            z2 = z2 * z_lim / np.abs(z2) if np.abs(z2) > z_lim else z2
+        hb0, hb1, hb2 = i0 * w0 + js * (w0 + o0), i1 * w1 + js * (w1 + o1), i2 * w2 + js * (w2 + o2)
+        u0 = p * e0 + ki * z0 - (c1 * hb2 - c2 * hb1) - i0 * g0 * p0
+        u1 = p * e1 + ki * z1 - (c2 * hb0 - c0 * hb2) - i1 * g1 * p1
+        u2 = p * e2 + ki * z2 - (c0 * hb1 - c1 * hb0) - i2 * g2 * p2
+        u0, u1, u2 = min(max(u0, -u_max), u_max), min(max(u1, -u_max), u_max), min(max(u2, -u_max), u_max)
+        # one RK4 step with the torques held
+        d1 = _derivatives(s0, s1, s2, w0, w1, w2, o0, o1, o2, u0, u1, u2, i0, i1, i2, js)
+        hd = 0.5 * dt
+        d2 = _derivatives(
+            s0 + hd * d1[0], s1 + hd * d1[1], s2 + hd * d1[2], w0 + hd * d1[3], w1 + hd * d1[4], w2 + hd * d1[5],
+            o0 + hd * d1[6], o1 + hd * d1[7], o2 + hd * d1[8], u0, u1, u2, i0, i1, i2, js,
+        )  # fmt: skip
+        d3 = _derivatives(
+            s0 + hd * d2[0], s1 + hd * d2[1], s2 + hd * d2[2], w0 + hd * d2[3], w1 + hd * d2[4], w2 + hd * d2[5],
+            o0 + hd * d2[6], o1 + hd * d2[7], o2 + hd * d2[8], u0, u1, u2, i0, i1, i2, js,
+        )  # fmt: skip
+        d4 = _derivatives(
+            s0 + dt * d3[0], s1 + dt * d3[1], s2 + dt * d3[2], w0 + dt * d3[3], w1 + dt * d3[4], w2 + dt * d3[5],
+            o0 + dt * d3[6], o1 + dt * d3[7], o2 + dt * d3[8], u0, u1, u2, i0, i1, i2, js,
+        )  # fmt: skip
+        f = dt / 6.0
+        s0 += f * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0])
+        s1 += f * (d1[1] + 2.0 * d2[1] + 2.0 * d3[1] + d4[1])
+        s2 += f * (d1[2] + 2.0 * d2[2] + 2.0 * d3[2] + d4[2])
+        w0 += f * (d1[3] + 2.0 * d2[3] + 2.0 * d3[3] + d4[3])
+        w1 += f * (d1[4] + 2.0 * d2[4] + 2.0 * d3[4] + d4[4])
+        w2 += f * (d1[5] + 2.0 * d2[5] + 2.0 * d3[5] + d4[5])
+        o0 += f * (d1[6] + 2.0 * d2[6] + 2.0 * d3[6] + d4[6])
+        o1 += f * (d1[7] + 2.0 * d2[7] + 2.0 * d3[7] + d4[7])
+        o2 += f * (d1[8] + 2.0 * d2[8] + 2.0 * d3[8] + d4[8])
+    return np.inf

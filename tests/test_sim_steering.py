@@ -1,0 +1,119 @@
+"""The closed-loop slew (sim.kernels.steering): Basilisk's MRP steering + rate servo with saturating wheels.
+
+Analytic and limiting cases here; the agreement with Basilisk itself is asserted on the committed
+cross-check results (tests/test_crosscheck.py, results/crosscheck/slew.json)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim import VectorConstellation, attitude
+from sim.config import SatelliteConfig
+from sim.kernels.steering import boresight_turn, ready_time
+from sim.scenarios import get_scenario
+
+SAT = SatelliteConfig()
+INERTIA = tuple(float(v) for v in SAT.inertia_kg_m2)
+JS = SAT.wheel_spin_inertia_kg_m2
+U_MAX = SAT.slew_accel_rad_s2 * max(INERTIA)
+TOL = SAT.imaging_pointing_tolerance_rad
+RPM = 2.0 * math.pi / 60.0
+
+
+def _ready(theta, axis, wheel_rpm, u_max=U_MAX, k1=SAT.steering_gain_k1, horizon=1200.0):
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    h = JS * np.asarray(wheel_rpm, dtype=np.float64) * RPM
+    return ready_time(
+        theta, *a, *h, *INERTIA, JS, u_max, k1, SAT.steering_gain_k3, SAT.slew_rate_rad_s, SAT.rate_servo_gain_n_m_s,
+        SAT.rate_servo_integral_gain, SAT.control_step_s, TOL, horizon,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("deg", [40.0, 62.0, 120.0])
+def test_from_resting_wheels_the_loop_is_the_rest_to_rest_slew(deg):
+    """No stored momentum: the steering law saturates at omega_max and the servo at u_max, the
+    bang-coast-bang profile of sim.attitude (whose acceleration is that of the largest inertia, the z axis
+    here); the two reach the tolerance within 12 % (the steering law's approach is smoother)."""
+    theta = math.radians(deg)
+    rest = attitude.image_ready_s(np.array([theta]), TOL, SAT.slew_rate_rad_s, SAT.slew_accel_rad_s2, 0.0)[0]
+    assert _ready(theta, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0)) == pytest.approx(rest, rel=0.12)
+
+
+def test_inside_the_tolerance_at_the_start_is_ready_at_once():
+    assert _ready(0.5 * TOL, (1.0, 0.0, 0.0), (3000.0, -3000.0, 3000.0)) == 0.0
+
+
+def test_fast_wheels_slow_the_slew_far_past_the_eigen_axis_bound():
+    """62 deg from (3000, -3000, 3000) rpm: the eigen-axis momentum bound says ~110 s, the clipped
+    loop (and Basilisk, 242 s: results/crosscheck/slew.json) more than twice that."""
+    theta, axis = math.radians(62.0), np.array([0.0, 1.0, 0.0])
+    h = JS * np.array([3000.0, -3000.0, 3000.0]) * RPM
+    transfer = attitude.momentum_transfer_time_s(h[:, None], axis[:, None], np.array([theta]), U_MAX)
+    bound = attitude.image_ready_s(np.array([theta]), TOL, SAT.slew_rate_rad_s, SAT.slew_accel_rad_s2, transfer)[0]
+    closed = _ready(theta, axis, (3000.0, -3000.0, 3000.0))
+    assert closed > 2.0 * bound
+    assert 200.0 < closed < 300.0
+
+
+def test_a_loop_that_never_gets_inside_reports_infinity():
+    """Wheels too weak to re-point the stored momentum: the error never falls inside the tolerance."""
+    assert _ready(math.radians(90.0), (1.0, 1.0, 0.0), (3000.0, -3000.0, 3000.0), u_max=1e-3, horizon=600.0) == math.inf
+
+
+def test_more_authority_gets_inside_sooner():
+    slow = _ready(math.radians(80.0), (1.0, -0.5, 0.2), (2500.0, 1000.0, -2000.0))
+    fast = _ready(math.radians(80.0), (1.0, -0.5, 0.2), (2500.0, 1000.0, -2000.0), u_max=4.0 * U_MAX)
+    assert fast < slow
+
+
+def _rot_x(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+
+
+def _rot_z(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_boresight_turn_of_known_rotations():
+    eye = tuple(np.eye(3).ravel())
+    angle, *axis = boresight_turn(eye, tuple(_rot_x(math.radians(30.0)).ravel()))
+    assert angle == pytest.approx(math.radians(30.0))
+    assert np.allclose(np.abs(axis), (1.0, 0.0, 0.0))
+    # a roll about the boresight turns nothing; a tilt after a roll turns by the tilt
+    assert boresight_turn(eye, tuple(_rot_z(1.0).ravel()))[0] == pytest.approx(0.0, abs=1e-12)
+    assert boresight_turn(eye, tuple((_rot_x(0.4) @ _rot_z(1.0)).ravel()))[0] == pytest.approx(0.4)
+    assert boresight_turn(eye, tuple(_rot_x(math.pi).ravel()))[0] == pytest.approx(math.pi)
+
+
+def _after_charge_then_capture(wheel_rpm, **sat_overrides) -> tuple[float, float]:
+    """A single satellite from nadir with the given wheel speeds: the duration [s] of the sun slew of a
+    charge action at t = 0, and 20 s later (the charge ended, mid-slew) the seconds from a capture
+    decision to its image (inf: its window closes first)."""
+    from interfaces.actions import Action
+    from sim.wheels import set_wheel_speeds
+
+    cfg = get_scenario("single")
+    if sat_overrides:
+        cfg = cfg.model_copy(update={"satellite": cfg.satellite.model_copy(update=sat_overrides)})
+    env = VectorConstellation(cfg, num_envs=1, seed=1)
+    set_wheel_speeds(env, np.array([0]), np.array([[wheel_rpm]], dtype=np.float64) * RPM)
+    env.step(np.array([[Action.CHARGE.index(env.k)]]))
+    sun_slew = float(env.slew_dur[0, 0])
+    env.step(np.array([[0]]))
+    return sun_slew, float(env.task_image_t[0, 0] - env.slew_start[0, 0])
+
+
+def test_the_simulator_waits_for_the_saturated_loop_with_fast_wheels():
+    rest_slew, rest_image = _after_charge_then_capture((0.0, 0.0, 0.0))
+    fast_slew, fast_image = _after_charge_then_capture((3000.0, -3000.0, 3000.0))
+    assert rest_slew < 100.0 and rest_image < 30.0
+    assert fast_slew > 3.0 * rest_slew
+    assert fast_image > 2.0 * rest_image  # here: never, the window closes first
+    # the scenario's steering gains reach the loop
+    assert _after_charge_then_capture((3000.0, -3000.0, 3000.0), steering_gain_k1=0.05)[0] != fast_slew
