@@ -412,7 +412,7 @@ def test_the_bsk_side_supervisor_reviews_like_ours():
 def test_committed_slews_basilisk_and_our_steering_loop_agree():
     """Our steering-loop kernel, recomputed now, against Basilisk's committed times to the imaging
     tolerance: every case within max(5 s, 15 %), median within 5 s, and the same cases never inside;
-    the eigen-axis model the kernel replaced where the wheels bind is far off (why it was replaced)."""
+    the eigen-axis model the kernel replaced where the wheels bind is far off for a whole frame."""
     from ground.crosscheck.slew import load_slews, our_ready_s, slew_cases, slew_summary
 
     path = RESULTS / "slew.json"
@@ -420,25 +420,27 @@ def test_committed_slews_basilisk_and_our_steering_loop_agree():
         pytest.skip("results/crosscheck/slew.json not generated yet (eomarl crosscheck slew)")
     data = load_slews(path)
     cases = slew_cases(data["seed"])
-    assert len(data["cases"]) == len(cases) >= 15
+    assert len(data["cases"]) == len(cases) >= 30
     fast = 0
     for committed, case in zip(data["cases"], cases, strict=True):
         assert committed["theta_deg"] == pytest.approx(case["theta_deg"])  # the same case list today
+        assert committed["guidance"] == case["guidance"]
         ours, bsk = our_ready_s(case)["closed_loop_s"], committed["bsk_s"]
         assert math.isfinite(ours) == math.isfinite(bsk), case
         if math.isfinite(bsk):
             assert abs(ours - bsk) <= max(5.0, 0.15 * bsk), (case, ours, bsk)
         fast += max(abs(w) for w in case["wheel_rpm"]) > 1000.0
-    assert fast >= 10
+    assert fast >= 20
     s = slew_summary(data)
-    assert s["closed_loop"]["median_abs_s"] <= 5.0
-    assert s["eigen_axis"]["median_abs_s"] > 30.0
+    for guidance in ("frame", "boresight"):
+        assert s["closed_loop"][guidance]["median_abs_s"] <= 5.0, guidance
+    assert s["eigen_axis"]["frame"]["median_abs_s"] > 30.0
 
 
 def test_slew_report_renders_never_inside(tmp_path):
     from ground.crosscheck.slew import load_slews, slew_markdown, write_slews
 
-    case = {"axis": [1.0, 0.0, 0.0], "theta_deg": 90.0, "wheel_rpm": [3000.0, 0.0, 0.0]}
+    case = {"axis": [1.0, 0.0, 0.0], "theta_deg": 90.0, "wheel_rpm": [3000.0, 0.0, 0.0], "guidance": "frame"}
     data = {
         "seed": 0,
         "tolerance_deg": 22.8,
@@ -446,6 +448,6 @@ def test_slew_report_renders_never_inside(tmp_path):
         "cases": [{**case, "bsk_s": math.inf, "closed_loop_s": math.inf, "eigen_axis_s": 80.0}],
     }
     js, md = write_slews(data, tmp_path)
-    assert "| 90 | 3000, 0, 0 | never | never | 80 |" in md.read_text()
+    assert "| frame | 90 | 3000, 0, 0 | never | never | 80 |" in md.read_text()
     assert load_slews(js)["cases"][0]["bsk_s"] == math.inf
     assert "never" in slew_markdown(data)

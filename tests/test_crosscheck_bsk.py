@@ -120,12 +120,15 @@ def test_short_period_terms_match_basilisk_clmeanoscmap():
 
 
 def test_basilisk_closed_loop_slews_match_our_steering_loop():
-    """Two slews run in Basilisk now (resting and fast wheels) against sim.kernels.steering."""
+    """Slews run in Basilisk now (resting and fast wheels, frame and boresight guidance) against
+    sim.kernels.steering."""
     from ground.crosscheck.slew import first_inside_s, our_ready_s, run_basilisk_slew, slew_cases
     from sim.config import SatelliteConfig
 
     tol = SatelliteConfig().imaging_pointing_tolerance_rad
-    for case in slew_cases()[::2][:2]:  # 62 deg from rest, 62 deg from (3000, -3000, 3000) rpm
+    cases = slew_cases()
+    half = len(cases) // 2
+    for case in (cases[0], cases[2], cases[half + 2]):  # 62 deg from rest; from (3000, -3000, 3000) rpm, twice
         bsk = first_inside_s(np.asarray(run_basilisk_slew(case, horizon_s=400.0)["error_rad"]), tol)
         ours = our_ready_s(case)["closed_loop_s"]
         assert abs(ours - bsk) <= max(5.0, 0.15 * bsk), (case, ours, bsk)

@@ -23,13 +23,13 @@ TOL = SAT.imaging_pointing_tolerance_rad
 RPM = 2.0 * math.pi / 60.0
 
 
-def _ready(theta, axis, wheel_rpm, u_max=U_MAX, k1=SAT.steering_gain_k1, horizon=1200.0):
+def _ready(theta, axis, wheel_rpm, u_max=U_MAX, k1=SAT.steering_gain_k1, horizon=1200.0, boresight=False):
     a = np.asarray(axis, dtype=np.float64)
     a = a / np.linalg.norm(a)
     h = JS * np.asarray(wheel_rpm, dtype=np.float64) * RPM
     return ready_time(
-        theta, *a, *h, *INERTIA, JS, u_max, k1, SAT.steering_gain_k3, SAT.slew_rate_rad_s, SAT.rate_servo_gain_n_m_s,
-        SAT.rate_servo_integral_gain, SAT.control_step_s, TOL, horizon,
+        boresight, theta, *a, *h, *INERTIA, JS, u_max, k1, SAT.steering_gain_k3, SAT.slew_rate_rad_s,
+        SAT.rate_servo_gain_n_m_s, SAT.rate_servo_integral_gain, SAT.control_step_s, TOL, horizon,
     )  # fmt: skip
 
 
@@ -41,6 +41,10 @@ def test_from_resting_wheels_the_loop_is_the_rest_to_rest_slew(deg):
     theta = math.radians(deg)
     rest = attitude.image_ready_s(np.array([theta]), TOL, SAT.slew_rate_rad_s, SAT.slew_accel_rad_s2, 0.0)[0]
     assert _ready(theta, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0)) == pytest.approx(rest, rel=0.12)
+    # pointing the boresight alone through the same angle (about y: the inertias differ) takes as long
+    # as the frame slew about that axis
+    frame = _ready(theta, (0.0, 1.0, 0.0), (0.0, 0.0, 0.0))
+    assert _ready(theta, (0.0, 1.0, 0.0), (0.0, 0.0, 0.0), boresight=True) == pytest.approx(frame, abs=2.0)
 
 
 def test_inside_the_tolerance_at_the_start_is_ready_at_once():
@@ -48,8 +52,8 @@ def test_inside_the_tolerance_at_the_start_is_ready_at_once():
 
 
 def test_fast_wheels_slow_the_slew_far_past_the_eigen_axis_bound():
-    """62 deg from (3000, -3000, 3000) rpm: the eigen-axis momentum bound says ~110 s, the clipped
-    loop (and Basilisk, 242 s: results/crosscheck/slew.json) more than twice that."""
+    """62 deg from (3000, -3000, 3000) rpm toward a whole frame: the eigen-axis momentum bound says
+    ~110 s, the clipped loop (and Basilisk, 242 s: results/crosscheck/slew.json) more than twice that."""
     theta, axis = math.radians(62.0), np.array([0.0, 1.0, 0.0])
     h = JS * np.array([3000.0, -3000.0, 3000.0]) * RPM
     transfer = attitude.momentum_transfer_time_s(h[:, None], axis[:, None], np.array([theta]), U_MAX)
@@ -57,6 +61,9 @@ def test_fast_wheels_slow_the_slew_far_past_the_eigen_axis_bound():
     closed = _ready(theta, axis, (3000.0, -3000.0, 3000.0))
     assert closed > 2.0 * bound
     assert 200.0 < closed < 300.0
+    # pointing the boresight alone leaves the roll free to take up the gyroscopic motion: far quicker
+    # (Basilisk: 83 s)
+    assert 60.0 < _ready(theta, axis, (3000.0, -3000.0, 3000.0), boresight=True) < 0.5 * closed
 
 
 def test_a_loop_that_never_gets_inside_reports_infinity():
@@ -94,7 +101,7 @@ def test_boresight_turn_of_known_rotations():
 def _after_charge_then_capture(wheel_rpm, **sat_overrides) -> tuple[float, float]:
     """A single satellite from nadir with the given wheel speeds: the duration [s] of the sun slew of a
     charge action at t = 0, and 20 s later (the charge ended, mid-slew) the seconds from a capture
-    decision to its image (inf: its window closes first)."""
+    decision to its image."""
     from interfaces.actions import Action
     from sim.wheels import set_wheel_speeds
 
@@ -113,7 +120,7 @@ def test_the_simulator_waits_for_the_saturated_loop_with_fast_wheels():
     rest_slew, rest_image = _after_charge_then_capture((0.0, 0.0, 0.0))
     fast_slew, fast_image = _after_charge_then_capture((3000.0, -3000.0, 3000.0))
     assert rest_slew < 100.0 and rest_image < 30.0
-    assert fast_slew > 3.0 * rest_slew
-    assert fast_image > 2.0 * rest_image  # here: never, the window closes first
+    assert fast_slew > rest_slew + 30.0
+    assert fast_image > 2.0 * rest_image
     # the scenario's steering gains reach the loop
     assert _after_charge_then_capture((3000.0, -3000.0, 3000.0), steering_gain_k1=0.05)[0] != fast_slew

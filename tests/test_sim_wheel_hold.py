@@ -114,7 +114,7 @@ def test_momentum_transfer_time_follows_each_wheels_whole_excursion():
     assert momentum_transfer_time_s(np.array([[0.0], [0.0], [40.0]]), e, np.array([2.0]), 0.2)[0] == pytest.approx(0.0)
 
 
-def test_fast_wheels_slow_a_slew_to_their_momentum_transfer_time():
+def test_fast_wheels_slow_a_slew_to_the_saturated_steering_loop_time():
     slow, fast = _env(), _env()
     w = 3000.0 * 2 * math.pi / 60
     from sim.kernels.steering import boresight_turn
@@ -125,30 +125,30 @@ def test_fast_wheels_slow_a_slew_to_their_momentum_transfer_time():
         env._torque[:] = 0.0  # no disturbance: H stays what the slew re-points
         env.step(np.array([[Action.CHARGE.index(env.k)]]))  # nadir -> sun
     assert fast.slew_dur[0, 0] > slow.slew_dur[0, 0] + 30.0
-    # the fast satellite's slew is at least re-pointing its momentum, each wheel at u_max (the sun-pointing
-    # frame, its x axis along the velocity, has turned 20 s x the orbit rate since the slew began: 1 %)
+    # the momentum binds: re-pointing it along the eigen-axis path to the whole sun-pointing frame (its x axis
+    # along the velocity; it has turned 20 s x the orbit rate since the slew began: 1 %) would take longer
+    # than the rest-to-rest slew
     c0, c1 = fast.slew_c0[0, 0], fast._att_settled[:, :, 0, 0]
     h = fast.h_inertial[0, 0]
-    need = np.abs(c1 @ h - c0 @ h).max() / U  # at least the end-to-end change of the busiest wheel
-    assert fast.slew_dur[0, 0] >= 0.99 * (need + fast.config.satellite.settle_time_s)
     axis = fast.slew_axis[0, 0]
     expected = momentum_transfer_time_s(
         (c0 @ h)[:, None], axis[:, None], np.array([np.arccos((np.trace(c1 @ c0.T) - 1) / 2)]), U
     )[0]
-    assert fast.slew_dur[0, 0] >= 0.99 * (expected + fast.config.satellite.settle_time_s)  # a lower bound
+    assert expected > slow.slew_dur[0, 0]
     # it binds, so the slew takes as long as BSK-RL's saturated steering loop needs to get the boresight
-    # inside the tolerance (sim.kernels.steering), stretched to the whole angle
+    # inside the tolerance pointing it alone (sim.kernels.steering), stretched to the whole angle; the
+    # whole-frame bound is no bound for that (Basilisk's first sun slew from these wheels takes ~100 s)
     from sim.kernels.steering import ready_time
 
     sat = fast.config.satellite
     theta, tol = np.arccos((np.trace(c1 @ c0.T) - 1) / 2), sat.imaging_pointing_tolerance_rad
     angle, *e = boresight_turn(tuple(c0.ravel()), tuple(c1.ravel()))
     ready = ready_time(
-        angle, *e, *(c0 @ h), *sat.inertia_kg_m2, sat.wheel_spin_inertia_kg_m2, U, sat.steering_gain_k1,
+        True, angle, *e, *(c0 @ h), *sat.inertia_kg_m2, sat.wheel_spin_inertia_kg_m2, U, sat.steering_gain_k1,
         sat.steering_gain_k3, sat.slew_rate_rad_s, sat.rate_servo_gain_n_m_s, sat.rate_servo_integral_gain,
         sat.control_step_s, tol, 1200.0,
     )  # fmt: skip
-    assert ready * theta / (theta - tol) > 2.0 * expected
+    assert 80.0 < ready < 130.0 < expected
     assert fast.slew_dur[0, 0] == pytest.approx(ready * theta / (theta - tol) + sat.settle_time_s, rel=0.03)
 
 

@@ -36,23 +36,32 @@ FIXED_CASES = (
 RANDOM_CASES = 12
 
 
+GUIDANCE = ("frame", "boresight")
+"""``frame``: a whole reference frame fixed in inertial space (Basilisk ``inertial3D``; BSK-RL's Hill-frame
+downlink); ``boresight``: body +z pointed at a fixed direction (``locationPointing`` as BSK-RL runs it for
+targets and the Sun); its case axis lies in the body x-y plane."""
+
+
 def slew_cases(seed: int = 0) -> list[dict]:
-    """The fixed cases, then :data:`RANDOM_CASES` drawn from ``seed``: a uniform axis, theta in
-    [20, 160] deg and each wheel in the paper's random range U(-3000, 3000) rpm."""
-    cases = [{"axis": list(a), "theta_deg": t, "wheel_rpm": list(w)} for a, t, w in FIXED_CASES]
+    """The fixed cases, then :data:`RANDOM_CASES` drawn from ``seed`` (a uniform axis, theta in [20, 160]
+    deg, each wheel in the paper's random range U(-3000, 3000) rpm), each case once per :data:`GUIDANCE`."""
+    base = [{"axis": list(a), "theta_deg": t, "wheel_rpm": list(w)} for a, t, w in FIXED_CASES]
     rng = np.random.default_rng(seed)
     for _ in range(RANDOM_CASES):
-        axis = rng.normal(size=3)
-        cases.append(
+        base.append(
             {
-                "axis": (axis / np.linalg.norm(axis)).tolist(),
+                "axis": rng.normal(size=3).tolist(),
                 "theta_deg": float(rng.uniform(20.0, 160.0)),
                 "wheel_rpm": rng.uniform(-3000.0, 3000.0, 3).tolist(),
             }
         )
-    for c in cases:
-        a = np.asarray(c["axis"], dtype=np.float64)
-        c["axis"] = (a / np.linalg.norm(a)).tolist()
+    cases = []
+    for guidance in GUIDANCE:
+        for c in base:
+            a = np.asarray(c["axis"], dtype=np.float64)
+            if guidance == "boresight":
+                a = a * (1.0, 1.0, 0.0) if np.hypot(a[0], a[1]) > 1e-6 else np.array([1.0, 0.0, 0.0])
+            cases.append({**c, "guidance": guidance, "axis": (a / np.linalg.norm(a)).tolist()})
     return cases
 
 
@@ -75,8 +84,9 @@ def our_ready_s(case: dict, sat: SatelliteConfig | None = None) -> dict[str, flo
     h = js * np.asarray(case["wheel_rpm"], dtype=np.float64) * RPM
     tol = sat.imaging_pointing_tolerance_rad
     closed = ready_time(
-        theta, *axis, *h, *inertia, js, u_max, sat.steering_gain_k1, sat.steering_gain_k3, sat.slew_rate_rad_s,
-        sat.rate_servo_gain_n_m_s, sat.rate_servo_integral_gain, sat.control_step_s, tol, HORIZON_S,
+        case["guidance"] == "boresight", theta, *axis, *h, *inertia, js, u_max, sat.steering_gain_k1,
+        sat.steering_gain_k3, sat.slew_rate_rad_s, sat.rate_servo_gain_n_m_s, sat.rate_servo_integral_gain,
+        sat.control_step_s, tol, HORIZON_S,
     )  # fmt: skip
     th = np.array([theta])
     transfer = attitude.momentum_transfer_time_s(h[:, None], axis[:, None], th, u_max)
@@ -87,7 +97,14 @@ def our_ready_s(case: dict, sat: SatelliteConfig | None = None) -> dict[str, flo
 def run_basilisk_slew(case: dict, sat: SatelliteConfig | None = None, horizon_s: float = HORIZON_S) -> dict:
     """The case in Basilisk: the principal-angle error [rad] each second and the wheel speeds at the end."""
     from Basilisk.architecture import messaging
-    from Basilisk.fswAlgorithms import attTrackingError, inertial3D, mrpSteering, rateServoFullNonlinear, rwMotorTorque
+    from Basilisk.fswAlgorithms import (
+        attTrackingError,
+        inertial3D,
+        locationPointing,
+        mrpSteering,
+        rateServoFullNonlinear,
+        rwMotorTorque,
+    )
     from Basilisk.simulation import reactionWheelStateEffector, simpleNav, spacecraft
     from Basilisk.utilities import SimulationBaseClass, macros, simIncludeRW
 
@@ -111,8 +128,21 @@ def run_basilisk_slew(case: dict, sat: SatelliteConfig | None = None, horizon_s:
     factory.addToSpacecraft("wheels", wheels, sc)
     nav = simpleNav.SimpleNav()
     nav.scStateInMsg.subscribeTo(sc.scStateOutMsg)
-    ref = inertial3D.inertial3D()
-    ref.sigma_R0N = (np.tan(math.radians(case["theta_deg"]) / 4.0) * np.asarray(case["axis"])).tolist()
+    theta, axis = math.radians(case["theta_deg"]), np.asarray(case["axis"], dtype=np.float64)
+    if case["guidance"] == "boresight":  # BSK-RL: locationPointing's reference, then attTrackingError
+        ref = locationPointing.locationPointing()
+        ref.pHat_B = [0.0, 0.0, 1.0]
+        ref.useBoresightRateDamping = 1
+        ref.scAttInMsg.subscribeTo(nav.attOutMsg)
+        ref.scTransInMsg.subscribeTo(nav.transOutMsg)
+        body = messaging.EphemerisMsgPayload()  # a point far away along the rotated boresight
+        direction = math.cos(theta) * np.array([0.0, 0.0, 1.0]) + math.sin(theta) * np.cross(axis, [0.0, 0.0, 1.0])
+        body.r_BdyZero_N = (1e12 * direction).tolist()
+        target_msg = messaging.EphemerisMsg().write(body)
+        ref.celBodyInMsg.subscribeTo(target_msg)
+    else:
+        ref = inertial3D.inertial3D()
+        ref.sigma_R0N = (np.tan(theta / 4.0) * axis).tolist()
     err = attTrackingError.attTrackingError()
     err.attNavInMsg.subscribeTo(nav.attOutMsg)
     err.attRefInMsg.subscribeTo(ref.attRefOutMsg)
@@ -185,45 +215,53 @@ def slew_markdown(data: dict, meta: dict | None = None) -> str:
         + (f"; Basilisk {meta['bsk']}, {meta['date_utc']}" if meta else "")
         + ". Generated by `eomarl crosscheck slew`.",
         "",
-        "| theta [deg] | wheels [rpm] | Basilisk [s] | ours, closed loop [s] | ours, eigen-axis model [s] |",
-        "|---|---|---|---|---|",
+        "| guidance | theta [deg] | wheels [rpm] | Basilisk [s] | ours, closed loop [s] | ours, eigen-axis model [s] |",
+        "|---|---|---|---|---|---|",
     ]
     for c in data["cases"]:
         rpm = ", ".join(f"{w:.0f}" for w in c["wheel_rpm"])
         lines.append(
-            f"| {c['theta_deg']:.0f} | {rpm} | {_fmt(c['bsk_s'])} | {_fmt(c['closed_loop_s'])} |"
+            f"| {c['guidance']} | {c['theta_deg']:.0f} | {rpm} | {_fmt(c['bsk_s'])} | {_fmt(c['closed_loop_s'])} |"
             f" {_fmt(c['eigen_axis_s'])} |"
         )
     s = slew_summary(data)
     lines += [
         "",
-        f"Closed loop against Basilisk: median |error| {s['closed_loop']['median_abs_s']:.1f} s, max"
-        f" {s['closed_loop']['max_abs_s']:.1f} s; eigen-axis model: median {s['eigen_axis']['median_abs_s']:.1f} s,"
-        f" max {s['eigen_axis']['max_abs_s']:.1f} s (over the cases both get inside; cases that one gets inside"
-        f" and Basilisk does not: closed loop {s['closed_loop']['never_disagrees']}, eigen-axis"
-        f" {s['eigen_axis']['never_disagrees']}).",
-        "",
+        "| model | guidance | median abs error [s] | largest [s] | never inside, one side only |",
+        "|---|---|---|---|---|",
     ]
+    for model, name in (("closed_loop", "closed loop"), ("eigen_axis", "eigen-axis")):
+        for guidance in (*GUIDANCE, "all"):
+            g = s[model][guidance]
+            lines.append(
+                f"| {name} | {guidance} | {g['median_abs_s']:.1f} | {g['max_abs_s']:.1f} | {g['never_disagrees']} |"
+            )
+    lines.append("")
     return "\n".join(lines)
 
 
 def slew_summary(data: dict) -> dict:
-    """Median and largest |ours - Basilisk| [s] of each model over the cases where Basilisk gets inside,
-    and how many cases disagree on getting inside at all."""
-    out = {}
+    """Per model (``closed_loop``, ``eigen_axis``) and guidance (``frame``, ``boresight``, ``all``): the
+    median and largest |ours - Basilisk| [s] over the cases both get inside, and how many cases one gets
+    inside and the other does not (``never_disagrees``)."""
+    out: dict = {}
     for model in ("closed_loop", "eigen_axis"):
-        diff, disagree = [], 0
-        for c in data["cases"]:
-            ours, bsk = c[f"{model}_s"], c["bsk_s"]
-            if math.isfinite(bsk) and math.isfinite(ours):
-                diff.append(abs(ours - bsk))
-            elif math.isfinite(bsk) != math.isfinite(ours):
-                disagree += 1
-        out[model] = {
-            "median_abs_s": float(np.median(diff)) if diff else 0.0,
-            "max_abs_s": float(np.max(diff)) if diff else 0.0,
-            "never_disagrees": disagree,
-        }
+        out[model] = {}
+        for guidance in (*GUIDANCE, "all"):
+            diff, disagree = [], 0
+            for c in data["cases"]:
+                if guidance != "all" and c["guidance"] != guidance:
+                    continue
+                ours, bsk = c[f"{model}_s"], c["bsk_s"]
+                if math.isfinite(bsk) and math.isfinite(ours):
+                    diff.append(abs(ours - bsk))
+                elif math.isfinite(bsk) != math.isfinite(ours):
+                    disagree += 1
+            out[model][guidance] = {
+                "median_abs_s": float(np.median(diff)) if diff else 0.0,
+                "max_abs_s": float(np.max(diff)) if diff else 0.0,
+                "never_disagrees": disagree,
+            }
     return out
 
 

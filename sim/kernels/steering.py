@@ -1,27 +1,33 @@
-"""The closed-loop slew of BSK-RL's attitude flight software, integrated: Basilisk's MRP steering law, its
-``rateServoFullNonlinear`` rate servo and reaction wheels that saturate at u_max, from rest to a fixed frame.
+"""The closed-loop slew of BSK-RL's attitude flight software, integrated: Basilisk's guidance, MRP steering
+law, ``rateServoFullNonlinear`` rate servo and reaction wheels that saturate at u_max, from rest.
 
 Where the wheels store much momentum, each degree the body turns re-points it, and the servo's gyroscopic
 feed-forward (omega* x H, with |H| up to ~45 N m s at 5000 rpm against u_max = 0.2 N m) saturates every wheel
 for most of the slew; the eigen-axis bound of :func:`sim.attitude.momentum_transfer_time_s` (each wheel at
-u_max along the shortest path) is then far below what the clipped control law achieves (a 62 deg slew from
-(3000, -3000, 3000) rpm: 72 s by the bound, 242 s in Basilisk 2.12.1). This module integrates that loop:
+u_max along the shortest path to the whole frame) then says little about what the clipped control law
+achieves (a 62 deg slew from (3000, -3000, 3000) rpm: 112 s by the bound; in Basilisk 2.12.1 242 s to a
+whole frame, 83 s for the boresight alone). This module integrates that loop:
 
 - kinematics and dynamics (Schaub & Junkins, Analytical Mechanics of Space Systems, Eq. 3.165 and
-  Sec. 4.5): sigma' = B(sigma) omega / 4 for the attitude error sigma = sigma_B/R (MRP, reference fixed
-  in inertial space), I omega' = -omega x H - u and J_s (omega_i + Omega_i)' = u_i with
-  H = I omega + J_s (omega + Omega) (three wheels on the body axes, Basilisk's balanced-wheel model);
+  Sec. 4.5): sigma' = B(sigma) omega / 4 (MRP), I omega' = -omega x H - u and J_s (omega_i + Omega_i)' = u_i
+  with H = I omega + J_s (omega + Omega) (three wheels on the body axes, Basilisk's balanced-wheel model);
+- guidance: a whole frame fixed in inertial space (``inertial3D``-like; BSK-RL's Hill-frame downlink), or
+  body +z pointed at a fixed direction (``locationPointing`` then ``attTrackingError``, as BSK-RL points
+  the imager at a target and the panel at the Sun): the error is the smallest rotation of +z onto it, its
+  rate the finite difference over the step plus the body rate about the direction
+  (``useBoresightRateDamping``), the reference rate the body rate less that;
 - flight software (Basilisk ``mrpSteering``, ``rateServoFullNonlinear``, ``rwMotorTorque``; BSK-RL's
   gains K1 = 0.25, K3 = 3, omega_max = 3 deg/s, P = 150 N m s, Ki = 5, integral limit 2 / Ki x 0.1):
   every control step the commanded rate omega*_i = -(2 omega_max / pi) atan(pi / (2 omega_max)
-  (K1 sigma_i + K3 sigma_i^3)) and its body derivative, the servo torque
-  u = P (omega - omega*) + Ki z - omega* x H - I omega*' (z: the integrated rate error, each component
-  clipped to the limit) held for the step and clipped per wheel to +-u_max (Basilisk's
-  ``ReactionWheelStateEffector``), the dynamics integrated over the step with one RK4 step (Basilisk's
-  default integrator at BSK-RL's 1 s ``sim_rate``); MRPs switch to the shadow set at |sigma| > 1.
+  (K1 sigma_i + K3 sigma_i^3)) and its body derivative omega*', the servo torque
+  u = P (omega_B/R - omega*) + Ki z - (omega* + omega_R/N) x H - I (omega*' - omega x omega_R/N) (z: the
+  integrated rate error, each component clipped to the limit) held for the step and clipped per wheel to
+  +-u_max (Basilisk's ``ReactionWheelStateEffector``), the dynamics integrated over the step with one RK4
+  step (Basilisk's default integrator at BSK-RL's 1 s ``sim_rate``); MRPs switch to the shadow set at
+  |sigma| > 1.
 
 Checked against Basilisk itself (``eomarl crosscheck slew``, results/crosscheck/slew.json): the time to
-the tolerance agrees within a few control steps from resting and from fast wheels.
+the tolerance agrees within a few control steps from resting and from fast wheels, for both guidances.
 """
 
 from __future__ import annotations
@@ -73,19 +79,77 @@ def boresight_turn(c_from, c_to):
 
 
 @njit(cache=True, error_model="numpy")
+def _dcm(s0, s1, s2):
+    """DCM (9-tuple, rows) of the MRP s (Schaub & Junkins Eq. 3.152)."""
+    ss = s0 * s0 + s1 * s1 + s2 * s2
+    d = (1.0 + ss) * (1.0 + ss)
+    a = 1.0 - ss
+    return (
+        (4.0 * (s0 * s0 - s1 * s1 - s2 * s2) + a * a) / d,
+        (8.0 * s0 * s1 + 4.0 * s2 * a) / d,
+        (8.0 * s0 * s2 - 4.0 * s1 * a) / d,
+        (8.0 * s1 * s0 - 4.0 * s2 * a) / d,
+        (4.0 * (-s0 * s0 + s1 * s1 - s2 * s2) + a * a) / d,
+        (8.0 * s1 * s2 + 4.0 * s0 * a) / d,
+        (8.0 * s2 * s0 + 4.0 * s1 * a) / d,
+        (8.0 * s2 * s1 - 4.0 * s0 * a) / d,
+        (4.0 * (-s0 * s0 - s1 * s1 + s2 * s2) + a * a) / d,
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def _b_times(s0, s1, s2, v0, v1, v2):
+    """B(s) v / 4 for the MRP s: the MRP rate of body rate v (Schaub & Junkins Eq. 3.165)."""
+    a = 1.0 - (s0 * s0 + s1 * s1 + s2 * s2)
+    return (
+        0.25 * ((a + 2.0 * s0 * s0) * v0 + 2.0 * (s0 * s1 - s2) * v1 + 2.0 * (s0 * s2 + s1) * v2),
+        0.25 * (2.0 * (s1 * s0 + s2) * v0 + (a + 2.0 * s1 * s1) * v1 + 2.0 * (s1 * s2 - s0) * v2),
+        0.25 * (2.0 * (s2 * s0 - s1) * v0 + 2.0 * (s2 * s1 + s0) * v1 + (a + 2.0 * s2 * s2) * v2),
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def _rate_of(s0, s1, s2, d0, d1, d2):
+    """The body rate 4 B(s)^-1 d of the MRP rate d (B^-1 = B^T / (1 + |s|^2)^2)."""
+    ss = s0 * s0 + s1 * s1 + s2 * s2
+    a = 1.0 - ss
+    f = 4.0 / ((1.0 + ss) * (1.0 + ss))
+    return (
+        f * ((a + 2.0 * s0 * s0) * d0 + 2.0 * (s1 * s0 + s2) * d1 + 2.0 * (s2 * s0 - s1) * d2),
+        f * (2.0 * (s0 * s1 - s2) * d0 + (a + 2.0 * s1 * s1) * d1 + 2.0 * (s2 * s1 + s0) * d2),
+        f * (2.0 * (s0 * s2 + s1) * d0 + 2.0 * (s1 * s2 - s0) * d1 + (a + 2.0 * s2 * s2) * d2),
+    )
+
+
+@njit(cache=True, error_model="numpy")
 def ready_time(
-    theta, a0, a1, a2, h0, h1, h2, i0, i1, i2, js, u_max, k1, k3, w_max, p, ki, dt, tolerance, horizon
+    boresight, theta, a0, a1, a2, h0, h1, h2, i0, i1, i2, js, u_max, k1, k3, w_max, p, ki, dt, tolerance, horizon
 ):  # fmt: skip
-    """Time [s] after a slew from rest through ``theta`` [rad] about the unit body axis ``a`` (toward the
-    target frame) at which the attitude error is first inside ``tolerance`` [rad] on a control step
-    (``dt`` [s]); +inf where it is not within ``horizon`` [s]. ``h``: the wheels' momentum at the start, body
-    frame [N m s]; ``i``: principal inertia [kg m^2]; ``js`` wheel spin inertia [kg m^2]; ``u_max`` [N m];
-    the gains as in the module docstring (``w_max`` [rad/s], ``p`` [N m s], ``ki`` [N m])."""
-    q = -np.tan(0.25 * theta)  # sigma_B/R of the rotation from the target frame back to the body
-    s0, s1, s2 = q * a0, q * a1, q * a2
+    """Time [s] after a slew from rest through ``theta`` [rad] about the unit body axis ``a`` at which the
+    pointing error is first inside ``tolerance`` [rad] on a control step (``dt`` [s]); +inf where it is not
+    within ``horizon`` [s].
+
+    ``boresight`` False: the reference is that rotated frame, fixed in inertial space (Basilisk's
+    ``inertial3D`` / ``hillPoint`` guidance), the error its whole rotation. True: only body +z is pointed,
+    at the direction the rotation takes it to (``a`` perpendicular to z; Basilisk's ``locationPointing`` as
+    BSK-RL runs it, before ``attTrackingError``): the error is the smallest rotation of +z onto it, its rate
+    the finite difference of that error over the step (zero on the first), plus the body rate about the
+    direction (``useBoresightRateDamping``), and the reference rate is the body rate less that.
+    ``h``: the wheels' momentum at the start, body frame [N m s]; ``i``: principal inertia [kg m^2]; ``js``
+    wheel spin inertia [kg m^2]; ``u_max`` [N m]; the gains as in the module docstring (``w_max`` [rad/s],
+    ``p`` [N m s], ``ki`` [N m])."""
+    if boresight:  # attitude relative to the start; the direction to point at, start body frame
+        s0, s1, s2 = 0.0, 0.0, 0.0
+        st = np.sin(theta)
+        x0, x1, x2 = st * a1, -st * a0, np.cos(theta)  # cos(theta) z + sin(theta) a x z
+    else:  # sigma_B/R: the rotation from the reference back to the body
+        q = -np.tan(0.25 * theta)
+        s0, s1, s2 = q * a0, q * a1, q * a2
+        x0, x1, x2 = 0.0, 0.0, 1.0
     w0, w1, w2 = 0.0, 0.0, 0.0
     o0, o1, o2 = h0 / js, h1 / js, h2 / js
     z0, z1, z2 = 0.0, 0.0, 0.0
+    old0, old1, old2 = 0.0, 0.0, 0.0
     z_lim = INTEGRAL_LIMIT_FACTOR / ki if ki > 0.0 else 0.0
     inside = np.tan(0.25 * tolerance)
     steps = int(np.ceil(horizon / dt))
@@ -93,26 +157,46 @@ def ready_time(
         ss = s0 * s0 + s1 * s1 + s2 * s2
         if ss > 1.0:  # shadow set
             s0, s1, s2, ss = -s0 / ss, -s1 / ss, -s2 / ss, 1.0 / ss
-        if ss < inside * inside:
+        # guidance: the error g = sigma_B/R, the error rate (r0, r1, r2) and the reference rate n = omega_R/N
+        if boresight:
+            c = _dcm(s0, s1, s2)
+            r0 = c[0] * x0 + c[1] * x1 + c[2] * x2
+            r1 = c[3] * x0 + c[4] * x1 + c[5] * x2
+            r2 = c[6] * x0 + c[7] * x1 + c[8] * x2
+            off = np.sqrt(r0 * r0 + r1 * r1)  # |z x r|, z x r = (-r1, r0, 0)
+            q = -np.tan(0.25 * np.arctan2(off, r2)) / off if off > 1e-12 else 0.0
+            g0, g1, g2 = -r1 * q, r0 * q, 0.0
+            e0, e1, e2 = 0.0, 0.0, 0.0
+            if k > 0:
+                e0, e1, e2 = _rate_of(g0, g1, g2, (g0 - old0) / dt, (g1 - old1) / dt, (g2 - old2) / dt)
+            old0, old1, old2 = g0, g1, g2
+            along = w0 * r0 + w1 * r1 + w2 * r2
+            e0, e1, e2 = e0 + along * r0, e1 + along * r1, e2 + along * r2
+            n0, n1, n2 = w0 - e0, w1 - e1, w2 - e2
+        else:
+            g0, g1, g2 = s0, s1, s2
+            e0, e1, e2 = w0, w1, w2
+            n0, n1, n2 = 0.0, 0.0, 0.0
+        gg = g0 * g0 + g1 * g1 + g2 * g2
+        if gg < inside * inside:
             return k * dt
-        c0, g0 = _steering(s0, k1, k3, w_max)
-        c1, g1 = _steering(s1, k1, k3, w_max)
-        c2, g2 = _steering(s2, k1, k3, w_max)
-        # body derivative of omega*: d omega*_i / d sigma_i x (B(sigma) omega* / 4)_i
-        a = 1.0 - ss
-        p0 = 0.25 * ((a + 2.0 * s0 * s0) * c0 + 2.0 * (s0 * s1 - s2) * c1 + 2.0 * (s0 * s2 + s1) * c2)
-        p1 = 0.25 * (2.0 * (s1 * s0 + s2) * c0 + (a + 2.0 * s1 * s1) * c1 + 2.0 * (s1 * s2 - s0) * c2)
-        p2 = 0.25 * (2.0 * (s2 * s0 - s1) * c0 + 2.0 * (s2 * s1 + s0) * c1 + (a + 2.0 * s2 * s2) * c2)
-        e0, e1, e2 = w0 - c0, w1 - c1, w2 - c2
+        c0, f0 = _steering(g0, k1, k3, w_max)
+        c1, f1 = _steering(g1, k1, k3, w_max)
+        c2, f2 = _steering(g2, k1, k3, w_max)
+        p0, p1, p2 = _b_times(g0, g1, g2, c0, c1, c2)
+        p0, p1, p2 = f0 * p0, f1 * p1, f2 * p2  # omega*', the body derivative of the commanded rate
+        e0, e1, e2 = e0 - c0, e1 - c1, e2 - c2  # rate error omega_B/R - omega*
         if k > 0 and ki > 0.0:  # the servo's first call integrates nothing (dt = 0)
             z0, z1, z2 = z0 + dt * e0, z1 + dt * e1, z2 + dt * e2
             z0 = z0 * z_lim / np.abs(z0) if np.abs(z0) > z_lim else z0
             z1 = z1 * z_lim / np.abs(z1) if np.abs(z1) > z_lim else z1
             z2 = z2 * z_lim / np.abs(z2) if np.abs(z2) > z_lim else z2
         hb0, hb1, hb2 = i0 * w0 + js * (w0 + o0), i1 * w1 + js * (w1 + o1), i2 * w2 + js * (w2 + o2)
-        u0 = p * e0 + ki * z0 - (c1 * hb2 - c2 * hb1) - i0 * g0 * p0
-        u1 = p * e1 + ki * z1 - (c2 * hb0 - c0 * hb2) - i1 * g1 * p1
-        u2 = p * e2 + ki * z2 - (c0 * hb1 - c1 * hb0) - i2 * g2 * p2
+        c0, c1, c2 = c0 + n0, c1 + n1, c2 + n2  # omega* relative to inertial space
+        # rateServoFullNonlinear: P de + Ki z - omega* x H - I (omega*' - omega x omega_R/N)
+        u0 = p * e0 + ki * z0 - (c1 * hb2 - c2 * hb1) - i0 * (p0 - (w1 * n2 - w2 * n1))
+        u1 = p * e1 + ki * z1 - (c2 * hb0 - c0 * hb2) - i1 * (p1 - (w2 * n0 - w0 * n2))
+        u2 = p * e2 + ki * z2 - (c0 * hb1 - c1 * hb0) - i2 * (p2 - (w0 * n1 - w1 * n0))
         u0, u1, u2 = min(max(u0, -u_max), u_max), min(max(u1, -u_max), u_max), min(max(u2, -u_max), u_max)
         # one RK4 step with the torques held
         d1 = _derivatives(s0, s1, s2, w0, w1, w2, o0, o1, o2, u0, u1, u2, i0, i1, i2, js)

@@ -125,14 +125,15 @@ def start(
                 if transfer > rest_s and theta > tolerance:  # momentum-bound: the saturated steering loop
                     # BSK-RL steers the boresight alone (locationPointing) except in the Hill frame (hillPoint)
                     turn_angle, e0, e1, e2 = theta, axis[0, e, i], axis[1, e, i], axis[2, e, i]
-                    if new_mode[e, i] != HILL:
+                    pointing = new_mode[e, i] != HILL
+                    if pointing:
                         turn_angle, e0, e1, e2 = boresight_turn(dcm_at(c_now, e, i), dcm_at(c_new, e, i))
                     ready = ready_time(
-                        turn_angle, e0, e1, e2, h_now[0, e, i], h_now[1, e, i], h_now[2, e, i], inertia[i, 0],
+                        pointing, turn_angle, e0, e1, e2, h_now[0, e, i], h_now[1, e, i], h_now[2, e, i], inertia[i, 0],
                         inertia[i, 1], inertia[i, 2], jw, torque_max, k1, k3, rate, servo_p, servo_ki, step_s,
                         tolerance, SLEW_HORIZON_S,
                     )  # fmt: skip
-                    transfer = np.maximum(transfer, ready * theta / (theta - tolerance))
+                    transfer = ready * theta / (theta - tolerance)  # the loop's time, stretched to theta
             slew_s = np.maximum(rest_s, transfer)
             dur = slew_s + settle if theta > 1e-9 else 0.0
             peak = np.minimum(rest_peak, 2.0 * theta / np.maximum(slew_s, 1e-300))
