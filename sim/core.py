@@ -44,7 +44,7 @@ from sim.frames import FramesMixin
 from sim.isl import IntentLink
 from sim.mean_elements import mean_orbits
 from sim.opportunities import WindowList, update_upcoming
-from sim.orbit import CommonRateStates, central_angle_rad, eci_state_components, rotate_orbits
+from sim.orbit import CommonRateStates, central_angle_rad, eci_state_components, mean_motion, rotate_orbits
 from sim.power import load_power_w, solar_energy_j, update_battery
 from sim.reward import STAT_KEYS, capture_reward, team_reward, update_stats
 from sim.rows import row_any, row_count, row_min
@@ -101,6 +101,7 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         self.orbits = mean_orbits(rotate_orbits(self.orbits_j2000, self.pole_frame, self.theta0))
         self._params = self.orbits.params()
         self._radius = self.orbits.radius_m
+        self._mean_motion = mean_motion(self._radius)  # [rad/s] (the slew loop's target track, sim.kernels.steering)
         common = CommonRateStates.applies(self._params, cfg.episode_duration_s)
         self._states = (
             CommonRateStates(self._params) if common else functools.partial(eci_state_components, self._params)

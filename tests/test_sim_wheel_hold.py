@@ -138,7 +138,7 @@ def test_fast_wheels_slow_a_slew_to_the_saturated_steering_loop_time():
     # it binds, so the slew takes as long as BSK-RL's saturated steering loop needs to get the boresight
     # inside the tolerance pointing it alone (sim.kernels.steering), stretched to the whole angle; the
     # whole-frame bound is no bound for that (Basilisk's first sun slew from these wheels takes ~100 s)
-    from sim.kernels.steering import ready_time
+    from sim.kernels.steering import NO_TRACK, ready_time
 
     sat = fast.config.satellite
     theta, tol = np.arccos((np.trace(c1 @ c0.T) - 1) / 2), sat.imaging_pointing_tolerance_rad
@@ -146,7 +146,7 @@ def test_fast_wheels_slow_a_slew_to_the_saturated_steering_loop_time():
     ready = ready_time(
         True, angle, *e, *(c0 @ h), *sat.inertia_kg_m2, sat.wheel_spin_inertia_kg_m2, U, sat.steering_gain_k1,
         sat.steering_gain_k3, sat.slew_rate_rad_s, sat.rate_servo_gain_n_m_s, sat.rate_servo_integral_gain,
-        sat.control_step_s, tol, 1200.0,
+        sat.control_step_s, tol, 1200.0, NO_TRACK,
     )  # fmt: skip
     assert 80.0 < ready < 130.0 < expected
     assert fast.slew_dur[0, 0] == pytest.approx(ready * theta / (theta - tol) + sat.settle_time_s, rel=0.03)

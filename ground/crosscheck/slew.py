@@ -75,7 +75,7 @@ def our_ready_s(case: dict, sat: SatelliteConfig | None = None) -> dict[str, flo
     """Our two models of the case: the closed loop (``closed_loop_s``) and the eigen-axis model
     (``eigen_axis_s``), both the time [s] to the imaging tolerance."""
     from sim import attitude
-    from sim.kernels.steering import ready_time
+    from sim.kernels.steering import NO_TRACK, ready_time
 
     sat = sat or SatelliteConfig()
     inertia = np.asarray(sat.inertia_kg_m2, dtype=np.float64)
@@ -86,7 +86,7 @@ def our_ready_s(case: dict, sat: SatelliteConfig | None = None) -> dict[str, flo
     closed = ready_time(
         case["guidance"] == "boresight", theta, *axis, *h, *inertia, js, u_max, sat.steering_gain_k1,
         sat.steering_gain_k3, sat.slew_rate_rad_s, sat.rate_servo_gain_n_m_s, sat.rate_servo_integral_gain,
-        sat.control_step_s, tol, HORIZON_S,
+        sat.control_step_s, tol, HORIZON_S, NO_TRACK,
     )  # fmt: skip
     th = np.array([theta])
     transfer = attitude.momentum_transfer_time_s(h[:, None], axis[:, None], th, u_max)

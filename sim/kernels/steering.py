@@ -121,9 +121,59 @@ def _rate_of(s0, s1, s2, d0, d1, d2):
     )
 
 
+NO_TRACK = (0.0,) * 16
+"""The ``track`` argument of :func:`ready_time` for a direction fixed in inertial space."""
+
+
+@njit(cache=True, error_model="numpy")
+def target_track(c_now, r, v, ecef, cos_t, sin_t, radius, mean_motion, earth_radius, earth_rate):
+    """The ``track`` of :func:`ready_time` for a ground target, in the body frame ``c_now`` (9-tuple, rows)
+    at the slew's start: the target's position [m] (from its ECEF unit vector ``ecef`` and the Earth angle's
+    cosine and sine), the Earth's axis, the satellite's unit position ``r`` and velocity ``v``, orbit radius
+    [m], mean motion [rad/s], the Earth's rotation rate [rad/s] (circular orbit, the inertial z axis the
+    pole)."""
+    x, y, z = ecef
+    tx, ty, tz = (cos_t * x - sin_t * y) * earth_radius, (sin_t * x + cos_t * y) * earth_radius, z * earth_radius
+
+    def body(a0, a1, a2):
+        return (
+            c_now[0] * a0 + c_now[1] * a1 + c_now[2] * a2,
+            c_now[3] * a0 + c_now[4] * a1 + c_now[5] * a2,
+            c_now[6] * a0 + c_now[7] * a1 + c_now[8] * a2,
+        )
+
+    t = body(tx, ty, tz)
+    k = body(0.0, 0.0, 1.0)
+    rb = body(r[0], r[1], r[2])
+    vb = body(v[0], v[1], v[2])
+    return (1.0, t[0], t[1], t[2], k[0], k[1], k[2], rb[0], rb[1], rb[2], vb[0], vb[1], vb[2], radius, mean_motion,
+            earth_rate)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _tracked_direction(track, elapsed):
+    """Unit direction (start body frame) from the satellite to the tracked target ``elapsed`` [s] after the
+    slew's start: the target turned with the Earth about its axis, the satellite along its circular orbit."""
+    tx, ty, tz, k0, k1, k2 = track[1], track[2], track[3], track[4], track[5], track[6]
+    phi = track[15] * elapsed
+    cp, sp = np.cos(phi), np.sin(phi)
+    kt = k0 * tx + k1 * ty + k2 * tz
+    px = cp * tx + sp * (k1 * tz - k2 * ty) + (1.0 - cp) * kt * k0  # Rodrigues: the target turned by phi
+    py = cp * ty + sp * (k2 * tx - k0 * tz) + (1.0 - cp) * kt * k1
+    pz = cp * tz + sp * (k0 * ty - k1 * tx) + (1.0 - cp) * kt * k2
+    u = track[14] * elapsed
+    cu, su = np.cos(u) * track[13], np.sin(u) * track[13]
+    dx = px - (cu * track[7] + su * track[10])
+    dy = py - (cu * track[8] + su * track[11])
+    dz = pz - (cu * track[9] + su * track[12])
+    m = np.maximum(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-300)
+    return dx / m, dy / m, dz / m
+
+
 @njit(cache=True, error_model="numpy")
 def ready_time(
-    boresight, theta, a0, a1, a2, h0, h1, h2, i0, i1, i2, js, u_max, k1, k3, w_max, p, ki, dt, tolerance, horizon
+    boresight, theta, a0, a1, a2, h0, h1, h2, i0, i1, i2, js, u_max, k1, k3, w_max, p, ki, dt, tolerance, horizon,
+    track,
 ):  # fmt: skip
     """Time [s] after a slew from rest through ``theta`` [rad] about the unit body axis ``a`` at which the
     pointing error is first inside ``tolerance`` [rad] on a control step (``dt`` [s]); +inf where it is not
@@ -134,7 +184,9 @@ def ready_time(
     at the direction the rotation takes it to (``a`` perpendicular to z; Basilisk's ``locationPointing`` as
     BSK-RL runs it, before ``attTrackingError``): the error is the smallest rotation of +z onto it, its rate
     the finite difference of that error over the step (zero on the first), plus the body rate about the
-    direction (``useBoresightRateDamping``), and the reference rate is the body rate less that.
+    direction (``useBoresightRateDamping``), and the reference rate is the body rate less that. ``track``
+    (:func:`target_track`, boresight only): the direction follows a ground target as the satellite flies
+    and the Earth turns; :data:`NO_TRACK`: it stays fixed in inertial space.
     ``h``: the wheels' momentum at the start, body frame [N m s]; ``i``: principal inertia [kg m^2]; ``js``
     wheel spin inertia [kg m^2]; ``u_max`` [N m]; the gains as in the module docstring (``w_max`` [rad/s],
     ``p`` [N m s], ``ki`` [N m])."""
@@ -159,6 +211,8 @@ def ready_time(
             s0, s1, s2, ss = -s0 / ss, -s1 / ss, -s2 / ss, 1.0 / ss
         # guidance: the error g = sigma_B/R, the error rate (r0, r1, r2) and the reference rate n = omega_R/N
         if boresight:
+            if track[0] > 0.0:
+                x0, x1, x2 = _tracked_direction(track, k * dt)
             c = _dcm(s0, s1, s2)
             r0 = c[0] * x0 + c[1] * x1 + c[2] * x2
             r1 = c[3] * x0 + c[4] * x1 + c[5] * x2

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from sim.constants import OMEGA_EARTH_RAD_S, R_EARTH_M
 from sim.kernels.pointing import HILL, SUN, TARGET, dcm_at, mode_frame, put_dcm, relative_rotation, vec_at
 from sim.kernels.slew import (
     duty_shift,
@@ -21,7 +22,7 @@ from sim.kernels.slew import (
     slew_time,
     stretch_energy,
 )
-from sim.kernels.steering import boresight_turn, ready_time
+from sim.kernels.steering import NO_TRACK, boresight_turn, ready_time, target_track
 
 CAPTURE, DOWNLINK, DESATURATE, CHARGE = 0, 1, 2, 3  # sim.tasking's task kinds (that module imports them)
 IMAGE_STORE_TICKS = 1  # sim.tasking.IMAGE_STORE_TICKS
@@ -90,14 +91,17 @@ def on_tick(t, q):
 @njit(cache=True, error_model="numpy")
 def start(
     t0, alive, kind, tgt, cap_open, cap_close, new_mode, new_mode_tgt, new_ecef, c_now, c_new, theta_raw, turn,
-    axis, h_now, h_new, perp, side, sat_f, inertia, hold_torque, q, fixed_s, storage_bits,
+    axis, h_now, h_new, perp, side, sat_f, inertia, hold_torque, q, fixed_s, storage_bits, r_hat, v_hat, cos_t,
+    sin_t, radius, mean_motion,
     task_active, task_kind, task_tgt, task_done_t, task_image_t, task_close_t, mode, mode_tgt, mode_ecef,
     c0, slew_start, slew_dur, slew_rate_peak, slew_axis, wheel_ref, slew_energy, slew_wheel_fail,
 ):  # fmt: skip
     """Start the new tasks at the env times t0 (B,): slews, their wheel energy and limit check, completion
     times, and the task, mode and slew state (written in place). ``theta_raw``: the rotation angle from
     ``c_now`` to ``c_new``; ``turn``: atan2(side, perp) per wheel; ``sat_f`` (16, N): per-satellite
-    constants in the order of :data:`sim.satellites.SAT_FIELDS`; ``inertia``, ``hold_torque`` (N, 3)."""
+    constants in the order of :data:`sim.satellites.SAT_FIELDS`; ``inertia``, ``hold_torque`` (N, 3); the
+    geometry at t0 as :func:`new_pointing` takes it and ``mean_motion`` (N,) [rad/s] for the saturated
+    slews' target track (:mod:`sim.kernels.steering`)."""
     b, n = kind.shape
     for e in range(b):
         for i in range(n):
@@ -126,12 +130,20 @@ def start(
                     # BSK-RL steers the boresight alone (locationPointing) except in the Hill frame (hillPoint)
                     turn_angle, e0, e1, e2 = theta, axis[0, e, i], axis[1, e, i], axis[2, e, i]
                     pointing = new_mode[e, i] != HILL
+                    track = NO_TRACK
                     if pointing:
-                        turn_angle, e0, e1, e2 = boresight_turn(dcm_at(c_now, e, i), dcm_at(c_new, e, i))
+                        cw = dcm_at(c_now, e, i)
+                        turn_angle, e0, e1, e2 = boresight_turn(cw, dcm_at(c_new, e, i))
+                        if new_mode[e, i] == TARGET:
+                            ecef = (new_ecef[0, e, i], new_ecef[1, e, i], new_ecef[2, e, i])
+                            track = target_track(
+                                cw, vec_at(r_hat, e, i), vec_at(v_hat, e, i), ecef, cos_t[e], sin_t[e], radius[i],
+                                mean_motion[i], R_EARTH_M, OMEGA_EARTH_RAD_S,
+                            )  # fmt: skip
                     ready = ready_time(
                         pointing, turn_angle, e0, e1, e2, h_now[0, e, i], h_now[1, e, i], h_now[2, e, i], inertia[i, 0],
                         inertia[i, 1], inertia[i, 2], jw, torque_max, k1, k3, rate, servo_p, servo_ki, step_s,
-                        tolerance, SLEW_HORIZON_S,
+                        tolerance, SLEW_HORIZON_S, track,
                     )  # fmt: skip
                     transfer = ready * theta / (theta - tolerance)  # the loop's time, stretched to theta
             slew_s = np.maximum(rest_s, transfer)
