@@ -296,13 +296,15 @@ def test_cli_registers_and_report_rebuilds_from_json(tmp_path):
     assert res.exit_code == 0 and "physics" in res.output and "transfer" in res.output
     if not (RESULTS / "physics.json").exists():
         pytest.skip("no committed results yet")
-    for f in ("physics.json", "transfer.json"):
+    for f in ("physics.json", "transfer.json", "slew.json"):
         if (RESULTS / f).exists():
             shutil.copy(RESULTS / f, tmp_path / f)
     res = runner.invoke(app, ["crosscheck", "report", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
     assert (tmp_path / "physics.md").read_text().startswith("# Physics agreement")
     assert (tmp_path / "physics.png").stat().st_size > 10_000
+    if (RESULTS / "slew.json").exists():  # rebuilt as committed
+        assert (tmp_path / "slew.md").read_text() == (RESULTS / "slew.md").read_text()
 
 
 @pytest.mark.skipif(bsk_available(), reason="Basilisk is installed here")

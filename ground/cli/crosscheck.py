@@ -264,8 +264,9 @@ def table_command(
 @crosscheck_app.command("report")
 @_friendly
 def report_command(out: Path = typer.Option(Path("results/crosscheck"), help="results folder")) -> None:
-    """Rebuild physics.md/physics.png and transfer.md from the JSON files (no Basilisk needed)."""
+    """Rebuild physics.md/physics.png, transfer.md and slew.md from the JSON files (no Basilisk needed)."""
     from ground.crosscheck.report import load_json, write_physics, write_transfer
+    from ground.crosscheck.slew import load_slews, write_slews
 
     done = []
     if (out / "physics.json").exists():
@@ -274,6 +275,9 @@ def report_command(out: Path = typer.Option(Path("results/crosscheck"), help="re
     if (out / "transfer.json").exists():
         data = load_json(out / "transfer.json")
         done += write_transfer(data["rows"], out, meta=data.get("meta"), merge=False)
+    if (out / "slew.json").exists():
+        data = load_slews(out / "slew.json")
+        done += write_slews(data, out, meta=data.pop("meta", None))
     console.print("wrote " + (", ".join(str(p) for p in done) or "nothing (no JSON found)"))
 
 
