@@ -130,7 +130,7 @@ def test_a_tracked_target_is_where_the_simulator_puts_it_later():
     """The slew loop's target track (start body frame) against the simulator's own geometry 0-120 s on:
     the satellite on its orbit, the target turning with the Earth (J2 drift over two minutes: < 1e-4 rad)."""
     from sim.constants import OMEGA_EARTH_RAD_S, R_EARTH_M
-    from sim.kernels.steering import _tracked_direction, target_track
+    from sim.kernels.steering import target_track, track_advance, track_direction, track_step
 
     env = VectorConstellation("single", num_envs=1, seed=5)
     geo0 = env._geometry_at(env.t)
@@ -142,13 +142,18 @@ def test_a_tracked_target_is_where_the_simulator_puts_it_later():
         OMEGA_EARTH_RAD_S,
     )  # fmt: skip
     c = env._att[:, :, 0, 0]
+    ce, se, cn, sn = track_step(track, 1.0)
+    state, directions = (*track[1:4], 1.0, 0.0), {}
+    for k in range(121):  # the loop's 1 s recurrence
+        directions[float(k)] = track_direction(track, *state)
+        state = track_advance(track, *state, ce, se, cn, sn)
     for dt in (0.0, 30.0, 120.0):
         geo = env._geometry_at(env.t + dt)
         ct, st = float(geo.cos_theta.ravel()[0]), float(geo.sin_theta.ravel()[0])
         target = R_EARTH_M * np.array([ct * ecef[0] - st * ecef[1], st * ecef[0] + ct * ecef[1], ecef[2]])
         los = target - env._radius[0] * geo.r_hat[:, 0, 0]
         expected = c @ (los / np.linalg.norm(los))
-        assert np.arccos(np.clip(np.dot(_tracked_direction(track, dt), expected), -1.0, 1.0)) < 1e-4, dt
+        assert np.arccos(np.clip(np.dot(directions[dt], expected), -1.0, 1.0)) < 1e-4, dt
 
 
 def test_the_loop_follows_the_target_as_it_moves():
@@ -156,7 +161,7 @@ def test_the_loop_follows_the_target_as_it_moves():
     with resting wheels following its motion changes the time to the tolerance by a few seconds only;
     with fast wheels the gyroscopic drift meets a moving target elsewhere than a fixed direction."""
     from sim.constants import OMEGA_EARTH_RAD_S, R_EARTH_M
-    from sim.kernels.steering import _tracked_direction, target_track
+    from sim.kernels.steering import target_track, track_direction
 
     env = VectorConstellation("single", num_envs=1, seed=5)
     geo0 = env._geometry_at(env.t)
@@ -169,7 +174,7 @@ def test_the_loop_follows_the_target_as_it_moves():
         c_now, tuple(r), tuple(v), ecef, ct, st, float(env._radius[0]), float(env._mean_motion[0]), R_EARTH_M,
         OMEGA_EARTH_RAD_S,
     )  # fmt: skip
-    d = np.array(_tracked_direction(track, 0.0))
+    d = np.array(track_direction(track, *track[1:4], 1.0, 0.0))
     theta, axis = float(np.arccos(d[2])), np.cross([0.0, 0.0, 1.0], d)
     axis = axis / np.linalg.norm(axis)
     gains = (SAT.rate_servo_gain_n_m_s, SAT.rate_servo_integral_gain, SAT.control_step_s, TOL, 1200.0)

@@ -40,18 +40,19 @@ INTEGRAL_LIMIT_FACTOR = 0.2
 
 
 @njit(cache=True, error_model="numpy")
-def _derivatives(s0, s1, s2, w0, w1, w2, o0, o1, o2, u0, u1, u2, i0, i1, i2, js):
-    """Rates of (sigma, omega, Omega) under the wheel torques u [N m] (held), a 9-tuple."""
+def _derivatives(s0, s1, s2, w0, w1, w2, o0, o1, o2, u0, u1, u2, i0, i1, i2, js, r0, r1, r2, rj):
+    """Rates of (sigma, omega, Omega) under the wheel torques u [N m] (held), a 9-tuple; ``r0..r2``, ``rj``:
+    the reciprocals of the inertias and of the wheel spin inertia."""
     ss = s0 * s0 + s1 * s1 + s2 * s2
     a = 1.0 - ss
     ds0 = 0.25 * ((a + 2.0 * s0 * s0) * w0 + 2.0 * (s0 * s1 - s2) * w1 + 2.0 * (s0 * s2 + s1) * w2)
     ds1 = 0.25 * (2.0 * (s1 * s0 + s2) * w0 + (a + 2.0 * s1 * s1) * w1 + 2.0 * (s1 * s2 - s0) * w2)
     ds2 = 0.25 * (2.0 * (s2 * s0 - s1) * w0 + 2.0 * (s2 * s1 + s0) * w1 + (a + 2.0 * s2 * s2) * w2)
     h0, h1, h2 = i0 * w0 + js * (w0 + o0), i1 * w1 + js * (w1 + o1), i2 * w2 + js * (w2 + o2)
-    dw0 = -(w1 * h2 - w2 * h1 + u0) / i0
-    dw1 = -(w2 * h0 - w0 * h2 + u1) / i1
-    dw2 = -(w0 * h1 - w1 * h0 + u2) / i2
-    return ds0, ds1, ds2, dw0, dw1, dw2, u0 / js - dw0, u1 / js - dw1, u2 / js - dw2
+    dw0 = -(w1 * h2 - w2 * h1 + u0) * r0
+    dw1 = -(w2 * h0 - w0 * h2 + u1) * r1
+    dw2 = -(w0 * h1 - w1 * h0 + u2) * r2
+    return ds0, ds1, ds2, dw0, dw1, dw2, u0 * rj - dw0, u1 * rj - dw1, u2 * rj - dw2
 
 
 @njit(cache=True, error_model="numpy")
@@ -82,18 +83,18 @@ def boresight_turn(c_from, c_to):
 def _dcm(s0, s1, s2):
     """DCM (9-tuple, rows) of the MRP s (Schaub & Junkins Eq. 3.152)."""
     ss = s0 * s0 + s1 * s1 + s2 * s2
-    d = (1.0 + ss) * (1.0 + ss)
+    f = 1.0 / ((1.0 + ss) * (1.0 + ss))
     a = 1.0 - ss
     return (
-        (4.0 * (s0 * s0 - s1 * s1 - s2 * s2) + a * a) / d,
-        (8.0 * s0 * s1 + 4.0 * s2 * a) / d,
-        (8.0 * s0 * s2 - 4.0 * s1 * a) / d,
-        (8.0 * s1 * s0 - 4.0 * s2 * a) / d,
-        (4.0 * (-s0 * s0 + s1 * s1 - s2 * s2) + a * a) / d,
-        (8.0 * s1 * s2 + 4.0 * s0 * a) / d,
-        (8.0 * s2 * s0 + 4.0 * s1 * a) / d,
-        (8.0 * s2 * s1 - 4.0 * s0 * a) / d,
-        (4.0 * (-s0 * s0 - s1 * s1 + s2 * s2) + a * a) / d,
+        (4.0 * (s0 * s0 - s1 * s1 - s2 * s2) + a * a) * f,
+        (8.0 * s0 * s1 + 4.0 * s2 * a) * f,
+        (8.0 * s0 * s2 - 4.0 * s1 * a) * f,
+        (8.0 * s1 * s0 - 4.0 * s2 * a) * f,
+        (4.0 * (-s0 * s0 + s1 * s1 - s2 * s2) + a * a) * f,
+        (8.0 * s1 * s2 + 4.0 * s0 * a) * f,
+        (8.0 * s2 * s0 + 4.0 * s1 * a) * f,
+        (8.0 * s2 * s1 - 4.0 * s0 * a) * f,
+        (4.0 * (-s0 * s0 - s1 * s1 + s2 * s2) + a * a) * f,
     )
 
 
@@ -151,23 +152,34 @@ def target_track(c_now, r, v, ecef, cos_t, sin_t, radius, mean_motion, earth_rad
 
 
 @njit(cache=True, error_model="numpy")
-def _tracked_direction(track, elapsed):
-    """Unit direction (start body frame) from the satellite to the tracked target ``elapsed`` [s] after the
-    slew's start: the target turned with the Earth about its axis, the satellite along its circular orbit."""
-    tx, ty, tz, k0, k1, k2 = track[1], track[2], track[3], track[4], track[5], track[6]
-    phi = track[15] * elapsed
-    cp, sp = np.cos(phi), np.sin(phi)
-    kt = k0 * tx + k1 * ty + k2 * tz
-    px = cp * tx + sp * (k1 * tz - k2 * ty) + (1.0 - cp) * kt * k0  # Rodrigues: the target turned by phi
-    py = cp * ty + sp * (k2 * tx - k0 * tz) + (1.0 - cp) * kt * k1
-    pz = cp * tz + sp * (k0 * ty - k1 * tx) + (1.0 - cp) * kt * k2
-    u = track[14] * elapsed
-    cu, su = np.cos(u) * track[13], np.sin(u) * track[13]
-    dx = px - (cu * track[7] + su * track[10])
-    dy = py - (cu * track[8] + su * track[11])
-    dz = pz - (cu * track[9] + su * track[12])
+def track_step(track, dt):
+    """Cosine and sine of the Earth's and of the orbit's turn over one control step ``dt`` [s] (the loop
+    advances the target and the satellite by them, no trigonometry per step)."""
+    return np.cos(track[15] * dt), np.sin(track[15] * dt), np.cos(track[14] * dt), np.sin(track[14] * dt)
+
+
+@njit(cache=True, error_model="numpy")
+def track_direction(track, px, py, pz, cu, su):
+    """Unit direction (start body frame) from the satellite to the target at ``(px, py, pz)`` [m], the
+    satellite at orbit angle (cosine ``cu``, sine ``su``) past its start along its circular orbit."""
+    r = track[13]
+    dx = px - r * (cu * track[7] + su * track[10])
+    dy = py - r * (cu * track[8] + su * track[11])
+    dz = pz - r * (cu * track[9] + su * track[12])
     m = np.maximum(np.sqrt(dx * dx + dy * dy + dz * dz), 1e-300)
     return dx / m, dy / m, dz / m
+
+
+@njit(cache=True, error_model="numpy")
+def track_advance(track, px, py, pz, cu, su, ce, se, cn, sn):
+    """The target turned with the Earth about its axis (Rodrigues, cosine ``ce``, sine ``se``) and the
+    satellite's orbit angle advanced (``cn``, ``sn``) by one control step."""
+    k0, k1, k2 = track[4], track[5], track[6]
+    kp = k0 * px + k1 * py + k2 * pz
+    qx = ce * px + se * (k1 * pz - k2 * py) + (1.0 - ce) * kp * k0
+    qy = ce * py + se * (k2 * px - k0 * pz) + (1.0 - ce) * kp * k1
+    qz = ce * pz + se * (k0 * py - k1 * px) + (1.0 - ce) * kp * k2
+    return qx, qy, qz, cu * cn - su * sn, su * cn + cu * sn
 
 
 @njit(cache=True, error_model="numpy")
@@ -200,8 +212,12 @@ def ready_time(
         x0, x1, x2 = 0.0, 0.0, 1.0
     w0, w1, w2 = 0.0, 0.0, 0.0
     o0, o1, o2 = h0 / js, h1 / js, h2 / js
+    r_i0, r_i1, r_i2, r_js = 1.0 / i0, 1.0 / i1, 1.0 / i2, 1.0 / js
     z0, z1, z2 = 0.0, 0.0, 0.0
     old0, old1, old2 = 0.0, 0.0, 0.0
+    tracking = boresight and track[0] > 0.0
+    px, py, pz, cu, su = track[1], track[2], track[3], 1.0, 0.0  # the target, the satellite's orbit angle
+    ce, se, cn, sn = track_step(track, dt)
     z_lim = INTEGRAL_LIMIT_FACTOR / ki if ki > 0.0 else 0.0
     inside = np.tan(0.25 * tolerance)
     steps = int(np.ceil(horizon / dt))
@@ -211,14 +227,23 @@ def ready_time(
             s0, s1, s2, ss = -s0 / ss, -s1 / ss, -s2 / ss, 1.0 / ss
         # guidance: the error g = sigma_B/R, the error rate (r0, r1, r2) and the reference rate n = omega_R/N
         if boresight:
-            if track[0] > 0.0:
-                x0, x1, x2 = _tracked_direction(track, k * dt)
+            if tracking:
+                x0, x1, x2 = track_direction(track, px, py, pz, cu, su)
+                px, py, pz, cu, su = track_advance(track, px, py, pz, cu, su, ce, se, cn, sn)
             c = _dcm(s0, s1, s2)
             r0 = c[0] * x0 + c[1] * x1 + c[2] * x2
             r1 = c[3] * x0 + c[4] * x1 + c[5] * x2
             r2 = c[6] * x0 + c[7] * x1 + c[8] * x2
-            off = np.sqrt(r0 * r0 + r1 * r1)  # |z x r|, z x r = (-r1, r0, 0)
-            q = -np.tan(0.25 * np.arctan2(off, r2)) / off if off > 1e-12 else 0.0
+            off = np.sqrt(r0 * r0 + r1 * r1)  # |z x r| = sin(phi), z x r = (-r1, r0, 0), cos(phi) = r2
+            q = 0.0
+            if off > 1e-12:  # -tan(phi / 4) / sin(phi) from the half angle: tan(phi/4) = sin(phi/2) / (1 + cos(phi/2))
+                if r2 >= 0.0:
+                    ch = np.sqrt(0.5 * (1.0 + r2))
+                    sh = 0.5 * off / ch
+                else:
+                    sh = np.sqrt(0.5 * (1.0 - r2))
+                    ch = 0.5 * off / sh
+                q = -sh / (1.0 + ch) / off
             g0, g1, g2 = -r1 * q, r0 * q, 0.0
             e0, e1, e2 = 0.0, 0.0, 0.0
             if k > 0:
@@ -253,19 +278,22 @@ def ready_time(
         u2 = p * e2 + ki * z2 - (c0 * hb1 - c1 * hb0) - i2 * (p2 - (w0 * n1 - w1 * n0))
         u0, u1, u2 = min(max(u0, -u_max), u_max), min(max(u1, -u_max), u_max), min(max(u2, -u_max), u_max)
         # one RK4 step with the torques held
-        d1 = _derivatives(s0, s1, s2, w0, w1, w2, o0, o1, o2, u0, u1, u2, i0, i1, i2, js)
+        d1 = _derivatives(s0, s1, s2, w0, w1, w2, o0, o1, o2, u0, u1, u2, i0, i1, i2, js, r_i0, r_i1, r_i2, r_js)
         hd = 0.5 * dt
         d2 = _derivatives(
             s0 + hd * d1[0], s1 + hd * d1[1], s2 + hd * d1[2], w0 + hd * d1[3], w1 + hd * d1[4], w2 + hd * d1[5],
-            o0 + hd * d1[6], o1 + hd * d1[7], o2 + hd * d1[8], u0, u1, u2, i0, i1, i2, js,
+            o0 + hd * d1[6], o1 + hd * d1[7], o2 + hd * d1[8], u0, u1, u2, i0, i1, i2, js, r_i0, r_i1, r_i2,
+            r_js,
         )  # fmt: skip
         d3 = _derivatives(
             s0 + hd * d2[0], s1 + hd * d2[1], s2 + hd * d2[2], w0 + hd * d2[3], w1 + hd * d2[4], w2 + hd * d2[5],
-            o0 + hd * d2[6], o1 + hd * d2[7], o2 + hd * d2[8], u0, u1, u2, i0, i1, i2, js,
+            o0 + hd * d2[6], o1 + hd * d2[7], o2 + hd * d2[8], u0, u1, u2, i0, i1, i2, js, r_i0, r_i1, r_i2,
+            r_js,
         )  # fmt: skip
         d4 = _derivatives(
             s0 + dt * d3[0], s1 + dt * d3[1], s2 + dt * d3[2], w0 + dt * d3[3], w1 + dt * d3[4], w2 + dt * d3[5],
-            o0 + dt * d3[6], o1 + dt * d3[7], o2 + dt * d3[8], u0, u1, u2, i0, i1, i2, js,
+            o0 + dt * d3[6], o1 + dt * d3[7], o2 + dt * d3[8], u0, u1, u2, i0, i1, i2, js, r_i0, r_i1, r_i2,
+            r_js,
         )  # fmt: skip
         f = dt / 6.0
         s0 += f * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0])
