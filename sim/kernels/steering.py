@@ -40,14 +40,21 @@ INTEGRAL_LIMIT_FACTOR = 0.2
 
 
 @njit(cache=True, error_model="numpy")
+def _b_times(s0, s1, s2, v0, v1, v2):
+    """B(s) v / 4 for the MRP s: the MRP rate of body rate v (Schaub & Junkins Eq. 3.165)."""
+    a = 1.0 - (s0 * s0 + s1 * s1 + s2 * s2)
+    return (
+        0.25 * ((a + 2.0 * s0 * s0) * v0 + 2.0 * (s0 * s1 - s2) * v1 + 2.0 * (s0 * s2 + s1) * v2),
+        0.25 * (2.0 * (s1 * s0 + s2) * v0 + (a + 2.0 * s1 * s1) * v1 + 2.0 * (s1 * s2 - s0) * v2),
+        0.25 * (2.0 * (s2 * s0 - s1) * v0 + 2.0 * (s2 * s1 + s0) * v1 + (a + 2.0 * s2 * s2) * v2),
+    )
+
+
+@njit(cache=True, error_model="numpy")
 def _derivatives(s0, s1, s2, w0, w1, w2, o0, o1, o2, u0, u1, u2, i0, i1, i2, js, r0, r1, r2, rj):
     """Rates of (sigma, omega, Omega) under the wheel torques u [N m] (held), a 9-tuple; ``r0..r2``, ``rj``:
     the reciprocals of the inertias and of the wheel spin inertia."""
-    ss = s0 * s0 + s1 * s1 + s2 * s2
-    a = 1.0 - ss
-    ds0 = 0.25 * ((a + 2.0 * s0 * s0) * w0 + 2.0 * (s0 * s1 - s2) * w1 + 2.0 * (s0 * s2 + s1) * w2)
-    ds1 = 0.25 * (2.0 * (s1 * s0 + s2) * w0 + (a + 2.0 * s1 * s1) * w1 + 2.0 * (s1 * s2 - s0) * w2)
-    ds2 = 0.25 * (2.0 * (s2 * s0 - s1) * w0 + 2.0 * (s2 * s1 + s0) * w1 + (a + 2.0 * s2 * s2) * w2)
+    ds0, ds1, ds2 = _b_times(s0, s1, s2, w0, w1, w2)
     h0, h1, h2 = i0 * w0 + js * (w0 + o0), i1 * w1 + js * (w1 + o1), i2 * w2 + js * (w2 + o2)
     dw0 = -(w1 * h2 - w2 * h1 + u0) * r0
     dw1 = -(w2 * h0 - w0 * h2 + u1) * r1
@@ -95,17 +102,6 @@ def _dcm(s0, s1, s2):
         (8.0 * s2 * s0 + 4.0 * s1 * a) * f,
         (8.0 * s2 * s1 - 4.0 * s0 * a) * f,
         (4.0 * (-s0 * s0 - s1 * s1 + s2 * s2) + a * a) * f,
-    )
-
-
-@njit(cache=True, error_model="numpy")
-def _b_times(s0, s1, s2, v0, v1, v2):
-    """B(s) v / 4 for the MRP s: the MRP rate of body rate v (Schaub & Junkins Eq. 3.165)."""
-    a = 1.0 - (s0 * s0 + s1 * s1 + s2 * s2)
-    return (
-        0.25 * ((a + 2.0 * s0 * s0) * v0 + 2.0 * (s0 * s1 - s2) * v1 + 2.0 * (s0 * s2 + s1) * v2),
-        0.25 * (2.0 * (s1 * s0 + s2) * v0 + (a + 2.0 * s1 * s1) * v1 + 2.0 * (s1 * s2 - s0) * v2),
-        0.25 * (2.0 * (s2 * s0 - s1) * v0 + 2.0 * (s2 * s1 + s0) * v1 + (a + 2.0 * s2 * s2) * v2),
     )
 
 
