@@ -3,7 +3,8 @@
 No flight process outlives the harness:
 
 - the harness stops them itself (SIGTERM, then SIGKILL) on completion, error, Ctrl-C and
-  SIGTERM (:func:`terminate_raises` turns SIGTERM/SIGHUP into an exception, so ``finally`` runs);
+  SIGTERM (:func:`terminate_raises` turns SIGTERM/SIGHUP/SIGINT into an exception, so ``finally``
+  runs; one that lands while numba compiles is raised as soon as the compiler has returned);
 - every flight process of a mission is in one process group of its own (out of the terminal's
   foreground group, so Ctrl-C reaches only the harness, which then stops them in order), and
   :meth:`ProcessGroup.kill` sweeps the whole group at the end;
@@ -23,29 +24,79 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import FrameType
 
 from ground.sitl.errors import HarnessTerminated
 
 _PR_SET_PDEATHSIG = 1
 
 
+#: Top-level packages whose Python code runs inside callbacks from native code (numba compiles
+#: through LLVM, which calls back into Python via ctypes): an exception raised there cannot
+#: unwind through the native frames (CPython ignores it and the compiler then crashes, SIGSEGV).
+_NATIVE_CALLBACK_PACKAGES = frozenset({"numba", "llvmlite"})
+#: How long a signal that arrived inside such code waits before it is delivered again [s].
+REDELIVER_AFTER_S = 0.05
+
+
+def _inside_native_callback(frame: FrameType | None) -> bool:
+    """True if any frame on the stack belongs to a package of :data:`_NATIVE_CALLBACK_PACKAGES`."""
+    while frame is not None:
+        if str(frame.f_globals.get("__name__", "")).partition(".")[0] in _NATIVE_CALLBACK_PACKAGES:
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _stop_exception(signum: int) -> BaseException:
+    return KeyboardInterrupt() if signum == signal.SIGINT else HarnessTerminated(signum)
+
+
 @contextlib.contextmanager
 def terminate_raises() -> Iterator[None]:
-    """Within the block (main thread only), SIGTERM/SIGHUP raise :class:`HarnessTerminated`."""
+    """Within the block (main thread only), SIGTERM/SIGHUP raise :class:`HarnessTerminated` and
+    SIGINT raises :class:`KeyboardInterrupt`.
 
-    def handler(signum, _frame):
-        raise HarnessTerminated(signum)
+    A signal that arrives while the simulator's JIT compiler is running (Python code called back
+    from LLVM, which cannot carry an exception) is not raised there: it is delivered again every
+    :data:`REDELIVER_AFTER_S` until the stack has left the compiler, so the exception always
+    unwinds through Python frames and the ``finally`` blocks run. A signal still deferred when the
+    block ends normally is raised on the way out.
+    """
+    active = threading.Event()
+    active.set()
+    deferred: dict[int, threading.Timer] = {}  # signal -> the one timer that will deliver it again
 
-    sigs = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    def redeliver(signum: int) -> None:
+        deferred.pop(signum, None)
+        if active.is_set():
+            os.kill(os.getpid(), signum)
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if not _inside_native_callback(frame):
+            raise _stop_exception(signum)
+        if signum not in deferred:
+            timer = threading.Timer(REDELIVER_AFTER_S, redeliver, (signum,))
+            timer.daemon = True
+            deferred[signum] = timer
+            timer.start()
+
+    sigs = [signal.SIGTERM, signal.SIGINT] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
     previous = {s: signal.signal(s, handler) for s in sigs}
     try:
         yield
     finally:
+        active.clear()
+        for timer in list(deferred.values()):
+            timer.cancel()
         for s, h in previous.items():
             signal.signal(s, h)
+    if deferred:
+        raise _stop_exception(next(iter(deferred)))
 
 
 def parent_death_hook(sig: int = signal.SIGKILL) -> Callable[[], None] | None:
