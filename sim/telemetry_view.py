@@ -3,21 +3,61 @@ action masks, the critic's global state and per-step info (a mixin of :class:`si
 
 from __future__ import annotations
 
+import functools
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from interfaces.actions import Action
-from interfaces.observation import ObservationSpec, action_mask, encode, global_state
+from interfaces.observation import ObservationSpec, action_mask, encode, field_bounds, global_state, uses_claims
 from interfaces.telemetry import SatelliteTelemetry
+from interfaces.time_features import TIME_HIGH, TIME_LOW
 from sim.geometry import Geometry
 from sim.isl import IntentLink
+from sim.kernels import observe as kernel
 from sim.opportunities import WindowList
 from sim.satellites import SatelliteArrays
 from sim.vec3 import to_last
 
 if TYPE_CHECKING:  # the class these views are mixed into (its module imports this one)
     from sim.core import VectorConstellation
+
+
+_SCALAR_CODES = {
+    "battery_fraction": kernel.BATTERY,
+    "storage_fraction": kernel.STORAGE,
+    "wheel_speed_fraction_x": kernel.WHEEL_X,
+    "wheel_speed_fraction_y": kernel.WHEEL_Y,
+    "wheel_speed_fraction_z": kernel.WHEEL_Z,
+    "station_open": kernel.STATION_OPEN,
+    "station_close": kernel.STATION_CLOSE,
+    "eclipse_start": kernel.ECLIPSE_START,
+    "eclipse_end": kernel.ECLIPSE_END,
+    "time_fraction": kernel.TIME_FRACTION,
+}
+_TARGET_CODES = {"priority": kernel.TARGET_PRIORITY, "open": kernel.TARGET_OPEN, "close": kernel.TARGET_CLOSE}
+
+
+@functools.lru_cache(maxsize=32)
+def feature_codes(spec: ObservationSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """The compiled observation kernel's layout of ``spec``: (feature codes, target slots, low, high bounds),
+    or None for a layout it does not serve (intent-claim features: those go through the encoder)."""
+    if uses_claims(spec):
+        return None
+    codes, slots = [], []
+    for name in spec.fields:
+        if name in _SCALAR_CODES:
+            codes.append(_SCALAR_CODES[name])
+            slots.append(0)
+            continue
+        _, slot, part = name.split("_", 2)  # target_<slot>_<part>, the only other kind a spec holds
+        codes.append(_TARGET_CODES[part])
+        slots.append(int(slot))
+    low, high = field_bounds(spec)
+    arrays = (np.array(codes, dtype=np.int64), np.array(slots, dtype=np.int64), low, high)
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
 
 
 class TelemetryViewsMixin:
@@ -82,16 +122,33 @@ class TelemetryViewsMixin:
         return cast("VectorConstellation", self)
 
     def observe(self) -> np.ndarray:
-        """Observations (B, N, obs_dim) float32, via the shared interfaces encoder."""
-        return encode(self.telemetry(), self.spec, self.isl.claims(self._constellation()))
+        """Observations (B, N, obs_dim) float32: the shared interfaces encoder's, of :meth:`telemetry`."""
+        return self._observe_and_mask()[0]
 
     def action_masks(self) -> np.ndarray:
         """Valid actions (B, N, K+3); a failed satellite may only charge."""
-        return self._mask(self.telemetry())
+        return self._observe_and_mask()[1]
 
     def _observe_and_mask(self, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        tel = self.telemetry(envs)
-        return encode(tel, self.spec, self.isl.claims(self._constellation(), envs)), self._mask(tel, envs)
+        """Observations and masks of ``envs`` (all when None): ``encode(telemetry(envs))`` and its mask, from the
+        compiled kernel (:mod:`sim.kernels.observe`, equal bit for bit) where it serves the layout."""
+        layout = feature_codes(self.spec)
+        if layout is None:
+            tel = self.telemetry(envs)
+            return encode(tel, self.spec, self.isl.claims(self._constellation(), envs)), self._mask(tel, envs)
+        codes, slots, low, high = layout
+        rows = np.arange(self.t.shape[0]) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
+        obs = np.empty((rows.shape[0], self.n, codes.shape[0]), dtype=np.float32)
+        mask = np.empty((rows.shape[0], self.n, self.k + len(Action)), dtype=bool)
+        sat, gs, ecl = self.sat, self._gs, self._ecl
+        kernel.observe_and_mask(
+            rows, codes, slots, low, high, TIME_LOW, TIME_HIGH, self.spec.time_scale_s, self.t, float(self._duration),
+            self.battery_j, sat.battery_capacity_j, self.storage_bits, sat.storage_capacity_bits, self._wheel,
+            sat.wheel_limit_rad_s, self._up_tgt, self._up_open, self._up_close, self.tgt_priority.reshape(-1),
+            self._env_t_base[:, 0], gs.open, gs.close, gs.width, self.gs_ptr, ecl.open, ecl.close, ecl.width,
+            self.ecl_ptr, self.alive, Action.CHARGE.index(self.k), obs, mask,
+        )  # fmt: skip
+        return obs, mask
 
     def _mask(self, tel: SatelliteTelemetry, envs: np.ndarray | None = None) -> np.ndarray:
         mask = action_mask(tel)

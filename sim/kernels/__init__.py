@@ -15,6 +15,9 @@ The pointing, rotation, slew-timing and wheel-energy cores (:mod:`sim.kernels.po
 :mod:`sim.kernels.slew`) are the one implementation of their formulas: the array functions of
 :mod:`sim.attitude` and :mod:`sim.wheel_power` call them elementwise (``numba.vectorize``) or in loops
 over flat columns. :mod:`sim.kernels.steering` integrates BSK-RL's closed attitude loop through a slew
-whose wheels saturate (the task-start kernel calls it for those slews only). The compiled code is cached
+whose wheels saturate (the task-start kernel calls it for those slews only). :mod:`sim.kernels.observe`
+writes the observations and action masks straight from the state, the interfaces encoder's expressions
+of the telemetry in their order (the encoder stays the one definition; a test holds the two bit for
+bit). The compiled code is cached
 next to each module (``__pycache__``): the first import in a fresh checkout compiles it once.
 """
