@@ -62,40 +62,36 @@ def observe_and_mask(
     n = battery_j.shape[1]
     k = up_tgt.shape[0]
     d = codes.shape[0]
+    src = np.empty(d, dtype=np.int64)  # where feature j's value lies in `value`
+    for j in range(d):
+        src[j] = codes[j] if codes[j] < TARGET_PRIORITY else TARGET_PRIORITY + 3 * slots[j] + codes[j] - TARGET_PRIORITY
+    value = np.empty(TARGET_PRIORITY + 3 * k)
     for row in range(envs.shape[0]):
         e = envs[row]
         now = t[e]
         for i in range(n):
             gs_o, gs_c = _current(gs_open, gs_close, i * gs_width, gs_width, gs_ptr[e, i])
-            for j in range(d):
-                c = codes[j]
-                if c >= TARGET_PRIORITY:
-                    s = slots[j]
-                    tid = up_tgt[s, e, i]
-                    if c == TARGET_PRIORITY:
-                        v = tgt_priority[env_t_base[e] + tid] if tid >= 0 else 0.0
-                    elif tid < 0:
-                        v = time_high
-                    elif c == TARGET_OPEN:
-                        v = _time_feature(up_open[s, e, i], now, scale, time_low, time_high)
-                    else:
-                        v = _time_feature(up_close[s, e, i], now, scale, time_low, time_high)
-                elif c == BATTERY:
-                    v = battery_j[e, i] / battery_cap[i]
-                elif c == STORAGE:
-                    v = storage_bits[e, i] / storage_cap[i]
-                elif c <= WHEEL_Z:
-                    v = wheel[c - WHEEL_X, e, i] / wheel_limit[i]
-                elif c == STATION_OPEN:
-                    v = _time_feature(gs_o, now, scale, time_low, time_high)
-                elif c == STATION_CLOSE:
-                    v = _time_feature(gs_c, now, scale, time_low, time_high)
-                elif c == TIME_FRACTION:
-                    v = now / duration
+            ec_o, ec_c = _current(ecl_open, ecl_close, i * ecl_width, ecl_width, ecl_ptr[e, i])
+            value[BATTERY] = battery_j[e, i] / battery_cap[i]
+            value[STORAGE] = storage_bits[e, i] / storage_cap[i]
+            for w in range(3):
+                value[WHEEL_X + w] = wheel[w, e, i] / wheel_limit[i]
+            value[STATION_OPEN] = _time_feature(gs_o, now, scale, time_low, time_high)
+            value[STATION_CLOSE] = _time_feature(gs_c, now, scale, time_low, time_high)
+            value[ECLIPSE_START] = _time_feature(ec_o, now, scale, time_low, time_high)
+            value[ECLIPSE_END] = _time_feature(ec_c, now, scale, time_low, time_high)
+            value[TIME_FRACTION] = now / duration
+            for s in range(k):
+                tid = up_tgt[s, e, i]
+                at = TARGET_PRIORITY + 3 * s
+                if tid < 0:
+                    value[at], value[at + 1], value[at + 2] = 0.0, time_high, time_high
                 else:
-                    ec_o, ec_c = _current(ecl_open, ecl_close, i * ecl_width, ecl_width, ecl_ptr[e, i])
-                    v = _time_feature(ec_o if c == ECLIPSE_START else ec_c, now, scale, time_low, time_high)
-                f = np.float32(v)
+                    value[at] = tgt_priority[env_t_base[e] + tid]
+                    value[at + 1] = _time_feature(up_open[s, e, i], now, scale, time_low, time_high)
+                    value[at + 2] = _time_feature(up_close[s, e, i], now, scale, time_low, time_high)
+            for j in range(d):
+                f = np.float32(value[src[j]])
                 if f <= low[j]:  # numpy's maximum / minimum return the bound on a tie (+0 for -0)
                     f = low[j]
                 if f >= high[j]:
