@@ -30,8 +30,6 @@ operation runs over contiguous (B, N) arrays; the public attributes (``wheel_spe
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from interfaces.observation import get_spec
@@ -44,7 +42,7 @@ from sim.frames import FramesMixin
 from sim.isl import IntentLink
 from sim.mean_elements import mean_orbits
 from sim.opportunities import WindowList, update_upcoming
-from sim.orbit import CommonRateStates, central_angle_rad, eci_state_components, mean_motion, rotate_orbits
+from sim.orbit import CommonRateStates, OrbitStates, central_angle_rad, mean_motion, rotate_orbits
 from sim.power import load_power_w, solar_energy_j, update_battery
 from sim.reward import STAT_KEYS, capture_reward, team_reward, update_stats
 from sim.rows import row_any, row_count, row_min
@@ -103,9 +101,7 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         self._radius = self.orbits.radius_m
         self._mean_motion = mean_motion(self._radius)  # [rad/s] (the slew loop's target track, sim.kernels.steering)
         common = CommonRateStates.applies(self._params, cfg.episode_duration_s)
-        self._states = (
-            CommonRateStates(self._params) if common else functools.partial(eci_state_components, self._params)
-        )
+        self._states = CommonRateStates(self._params) if common else OrbitStates(self._params)
         self._lam_img = float(central_angle_rad(self._radius[0], np.deg2rad(cfg.imaging_min_elevation_deg)))
         self._cos_img = float(np.cos(self._lam_img))
         self._duration = cfg.episode_duration_s

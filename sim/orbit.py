@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.constants import J2_EARTH, MU_EARTH_M3_S2, OMEGA_EARTH_RAD_S, R_EARTH_M
-from sim.kernels.orbit import common_rate_states
+from sim.kernels.orbit import common_rate_states, orbit_states
 from sim.vec3 import stack3
 
 
@@ -150,6 +150,25 @@ def state_from_angles(cu, su, cn, sn, ci, si) -> tuple[np.ndarray, np.ndarray]:
     r_hat = stack3(cu * cn - su * ci * sn, cu * sn + su * ci * cn, su * si)
     v_hat = stack3(-su * cn - cu * ci * sn, -su * sn + cu * ci * cn, cu * si)
     return r_hat, v_hat
+
+
+class OrbitStates:
+    """:func:`eci_state_components` of every satellite at env times, (3, B, N) each, in one compiled pass
+    (:func:`sim.kernels.orbit.orbit_states`; equal to the array form to ~1e-16)."""
+
+    def __init__(self, p: OrbitParams) -> None:
+        self.p = p
+        flat = (p.u0, p.ud, p.raan0, p.raan_d, p.ci, p.si)
+        n = max(np.size(v) for v in flat)
+        self._args = tuple(np.ascontiguousarray(np.broadcast_to(v, (n,)), dtype=np.float64) for v in flat)
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States at times t (B, 1) for every satellite: (3, B, N) each."""
+        t = np.ascontiguousarray(t, dtype=np.float64).reshape(-1)
+        shape = (3, t.size, self._args[0].size)
+        r_hat, v_hat = np.empty(shape), np.empty(shape)
+        orbit_states(*self._args, t, r_hat, v_hat)
+        return r_hat, v_hat
 
 
 class CommonRateStates:

@@ -132,6 +132,23 @@ def test_common_rate_states_match_the_direct_form():
         np.testing.assert_allclose(fast, direct, atol=1e-12)
 
 
+def test_compiled_orbit_states_match_the_direct_form():
+    from sim.orbit import OrbitStates, eci_state_components
+
+    orbits = CircularOrbits(
+        np.array([6.878e6, 7.0e6, 7.2e6]), np.deg2rad([97.4, 53.0, 0.0]), np.array([0.3, 2.0, 5.0]),
+        np.array([0.1, 4.0, 6.2]), 0.7,
+    )  # fmt: skip
+    p = orbits.params()
+    assert np.ptp(p.ud) > 0  # different rates: the common-rate shortcut does not apply
+    t = np.linspace(0.0, 8.6e5, 41)[:, None]
+    states = OrbitStates(p)(t)
+    for fast, direct in zip(states, eci_state_components(p, t), strict=True):
+        assert fast.shape == (3, 41, 3)
+        np.testing.assert_allclose(fast, direct, rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(np.einsum("cbn,cbn->bn", *states), 0.0, atol=1e-15)  # velocity across the radius
+
+
 def test_closed_form_track_terms_match_the_vector_model():
     from sim.kernels.access import track_terms
 
