@@ -17,7 +17,7 @@ import numpy as np
 
 from sim.config import GB_TO_BITS
 from sim.kernels.reward import capture_shares
-from sim.rows import row_any, row_count
+from sim.rows import row_count
 
 if TYPE_CHECKING:
     from sim.config import ScenarioConfig
@@ -39,10 +39,10 @@ STAT_KEYS = (
 
 @dataclass(frozen=True)
 class CaptureReward:
-    """This step's captures, (B, N) each (``same_target``: (B, N, N))."""
+    """This step's captures, (B, N) each."""
 
     first: np.ndarray  # a successful capture of a target nobody had imaged
-    same_target: np.ndarray  # [b, i, j]: satellites i and j captured the same new target
+    unique: np.ndarray  # a first capture whose target no lower-numbered satellite captured this step
     reward: np.ndarray  # each satellite's share of the priorities
     total: np.ndarray  # (B,): the env's sum of the shares
 
@@ -53,7 +53,7 @@ def capture_reward(env: VectorConstellation, success: np.ndarray) -> CaptureRewa
     Satellite i's share is p / n with n the satellites j of its env whose new capture is the same
     target (one compiled pass per env, :mod:`sim.kernels.reward`)."""
     b, n = success.shape
-    first, same_tgt, reward = np.empty((b, n), dtype=np.bool_), np.empty((b, n, n), dtype=np.bool_), np.empty((b, n))
+    first, unique, reward = np.empty((b, n), dtype=np.bool_), np.empty((b, n), dtype=np.bool_), np.empty((b, n))
     capture_shares(
         success,
         env.task_tgt,
@@ -62,10 +62,10 @@ def capture_reward(env: VectorConstellation, success: np.ndarray) -> CaptureRewa
         env.tgt_priority,
         env._list_dirty,
         first,
-        same_tgt,
+        unique,
         reward,
     )
-    return CaptureReward(first=first, same_target=same_tgt, reward=reward, total=reward.sum(1))
+    return CaptureReward(first=first, unique=unique, reward=reward, total=reward.sum(1))
 
 
 def team_reward(
@@ -96,11 +96,8 @@ def update_stats(
     t: np.ndarray,
 ) -> None:
     """Accumulate one step into the running episode statistics (B,) each."""
-    n = success.shape[1]
     stats["return"] += reward
-    # a target shared by several satellites in one step is one unique capture
-    earlier = np.tril(np.ones((n, n), dtype=bool), -1)
-    stats["unique_captures"] += row_count(captures.first & ~row_any(captures.same_target & earlier))
+    stats["unique_captures"] += row_count(captures.unique)  # a target shared in one step counts once
     stats["priority_captured"] += captures.total
     stats["captures"] += row_count(success)
     stats["downlinked_bits"] += downlinked.sum(1)
