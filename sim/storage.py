@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sim.kernels.windows import window_overlap
 from sim.tasking import CAPTURE, DOWNLINK
 
 if TYPE_CHECKING:
@@ -39,7 +40,11 @@ def update_storage(
 
 
 def overlap_s(t0: np.ndarray, t1: np.ndarray, w_open: np.ndarray, w_close: np.ndarray) -> np.ndarray:
-    """Seconds of [t0, t1] (per env) inside the windows (N, W) of each satellite -> (B, N)."""
-    lo = np.maximum(w_open.T[:, None, :], t0[None, :, None])  # (W, B, N)
-    hi = np.minimum(w_close.T[:, None, :], t1[None, :, None])
-    return np.maximum(hi - lo, 0.0).sum(0)
+    """Seconds of [t0, t1] (per env) inside the windows (N, W) of each satellite -> (B, N) (one compiled
+    pass, :func:`sim.kernels.windows.window_overlap`)."""
+    t0, t1 = (np.ascontiguousarray(t, dtype=np.float64).reshape(-1) for t in (t0, t1))
+    out = np.empty((t0.size, np.shape(w_open)[0]))
+    window_overlap(
+        t0, t1, np.ascontiguousarray(w_open, dtype=np.float64), np.ascontiguousarray(w_close, dtype=np.float64), out
+    )
+    return out

@@ -40,6 +40,20 @@ def test_interval_maths_hand_values():
     assert sunlit_s(np.array([[15.0]]), np.array([[32.0]]), w_open, w_close)[0, 0] == 10.0
 
 
+def test_window_overlap_equals_the_interval_sums():
+    rng = np.random.default_rng(4)
+    w_open = np.sort(rng.uniform(0.0, 1e4, (5, 12)), axis=1)
+    w_close = w_open + rng.uniform(0.0, 500.0, (5, 12))
+    w_open[:, -2:] = w_close[:, -2:] = np.inf  # padding
+    t0 = rng.uniform(0.0, 1e4, 7)
+    t1 = t0 + rng.uniform(0.0, 2000.0, 7)
+    lo = np.maximum(w_open.T[:, None, :], t0[None, :, None])  # (W, B, N)
+    hi = np.minimum(w_close.T[:, None, :], t1[None, :, None])
+    expected = np.maximum(hi - lo, 0.0).sum(0)
+    assert expected.max() > 0 and (expected == 0).any()
+    np.testing.assert_array_equal(overlap_s(t0, t1, w_open, w_close), expected)
+
+
 def test_set_wheel_speeds_starts_the_wheels_at_the_given_body_speeds():
     from sim.wheels import set_wheel_speeds
 

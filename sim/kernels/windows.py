@@ -75,3 +75,20 @@ def update_upcoming_lists(
                 up_tgt[s, e, i] = -1
                 up_open[s, e, i] = np.inf
                 up_close[s, e, i] = np.inf
+
+
+@njit(cache=True, error_model="numpy")
+def window_overlap(t0: np.ndarray, t1: np.ndarray, w_open: np.ndarray, w_close: np.ndarray, out: np.ndarray) -> None:
+    """Seconds of [t0, t1] (B,) inside the windows (N, W) of each satellite into ``out`` (B, N): the sum
+    over the windows, in their order, of max(min(close, t1) - max(open, t0), 0) (:func:`sim.storage.overlap_s`)."""
+    b, n = out.shape
+    width = w_open.shape[1]
+    for e in range(b):
+        for i in range(n):
+            total = 0.0
+            for w in range(width):
+                lo = w_open[i, w] if w_open[i, w] >= t0[e] else t0[e]
+                hi = w_close[i, w] if w_close[i, w] <= t1[e] else t1[e]
+                d = hi - lo
+                total += d if d > 0.0 else 0.0
+            out[e, i] = total
