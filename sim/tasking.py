@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from interfaces.actions import Action, capture_slot, non_capture_action
+from interfaces.actions import Action
 from sim.kernels import tasking as kt
 
 if TYPE_CHECKING:
@@ -48,18 +48,15 @@ class TaskStart:
 def decode_actions(
     env: VectorConstellation, act: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(task kind, target id or -1, capture window open, close [s], invalid) of actions (B, N)."""
-    b, n, k = env.num_envs, env.n, env.k
-    slot = capture_slot(act, k)
-    is_cap = slot >= 0
-    flat = env._bn + np.maximum(slot, 0) * (b * n)  # flat index into the (K, B, N) lists
-    cap_tgt = env._up_tgt.reshape(-1)[flat]
-    cap_open = env._up_open.reshape(-1)[flat]
-    cap_close = env._up_close.reshape(-1)[flat]
-    invalid = is_cap & (cap_tgt < 0)
-    kind = np.where(is_cap, CAPTURE, TASK_OF_ACTION[np.maximum(non_capture_action(act, k), 0)])
-    kind = np.where(invalid, CHARGE, kind)
-    tgt = np.where(kind == CAPTURE, cap_tgt, -1)
+    """(task kind, target id or -1, capture window open, close [s], invalid) of actions (B, N) in [0, K + 3)
+    (one compiled pass, :func:`sim.kernels.tasking.decode`)."""
+    plane = act.shape
+    kind, tgt = np.empty(plane, dtype=np.int64), np.empty(plane, dtype=np.int64)
+    cap_open, cap_close, invalid = np.empty(plane), np.empty(plane), np.empty(plane, dtype=np.bool_)
+    kt.decode(
+        np.ascontiguousarray(act, dtype=np.int64), env.k, TASK_OF_ACTION, env._up_tgt, env._up_open, env._up_close,
+        kind, tgt, cap_open, cap_close, invalid,
+    )  # fmt: skip
     return kind, tgt, cap_open, cap_close, invalid
 
 

@@ -31,6 +31,29 @@ SLEW_HORIZON_S = 1200.0
 
 
 @njit(cache=True, error_model="numpy")
+def decode(act, k, task_of_action, up_tgt, up_open, up_close, kind, tgt, cap_open, cap_close, invalid):
+    """Per satellite, its action (B, N) as a task (:func:`sim.tasking.decode_actions`): a capture of slot
+    ``a < k`` reads that slot of the next-K lists (K, B, N) (target id, window open and close [s]) and
+    is ``invalid`` (charges instead) on an empty slot; any other action is the task
+    ``task_of_action[a - k]`` with no target (its window times read slot 0, unused)."""
+    b, n = act.shape
+    for e in range(b):
+        for i in range(n):
+            a = act[e, i]
+            s = a if a < k else 0
+            listed = up_tgt[s, e, i]
+            cap_open[e, i], cap_close[e, i] = up_open[s, e, i], up_close[s, e, i]
+            bad = a < k and listed < 0
+            invalid[e, i] = bad
+            if a >= k:
+                kind[e, i], tgt[e, i] = task_of_action[a - k], -1
+            elif bad:
+                kind[e, i], tgt[e, i] = CHARGE, -1
+            else:
+                kind[e, i], tgt[e, i] = CAPTURE, listed
+
+
+@njit(cache=True, error_model="numpy")
 def new_pointing(
     kind, tgt, alive, task_active, task_kind, task_tgt, mode, mode_tgt, tgt_ecef, t_count, r_hat, v_hat, sun,
     cos_t, sin_t, radius, c_now, h, out_mode, out_mode_tgt, out_ecef, c_new, trace_m1, length, axis, h_now,
