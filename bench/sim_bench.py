@@ -198,8 +198,10 @@ def _subprocess(
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _before_after(baseline: Path, rounds: int = 2) -> dict:
-    """B = 1024 in the baseline tree and in this one, alternately (same machine, same run)."""
+def _before_after(baseline: Path, rounds: int = 3) -> dict:
+    """B = 1024 in the baseline tree and in this one, alternately (same machine, same run): the best of the
+    rounds per side, and the median over rounds of each round's after / before (the two runs next to each
+    other, which the machine's drift over minutes disturbs least)."""
     here = Path(__file__).resolve().parents[1]
     runs: dict[str, list[dict]] = {"before": [], "after": []}
     for _ in range(rounds):
@@ -241,6 +243,9 @@ def _before_after(baseline: Path, rounds: int = 2) -> dict:
         "rounds": rounds,
         "best_of_rounds": best,
         "after_over_before": {k: best["after"][k] / best["before"][k] for k in keys},
+        "paired_median_after_over_before": {
+            k: float(np.median([a[k] / b[k] for a, b in zip(runs["after"], runs["before"], strict=True)])) for k in keys
+        },
         "runs": runs,
     }
 

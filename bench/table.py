@@ -82,10 +82,17 @@ def _before_after_text(sim: dict) -> str:
     if not ba:
         return ""
     r = ba["after_over_before"]
+    paired = ba.get("paired_median_after_over_before")
+    median = (
+        f" (median of the rounds' side-by-side ratios: × {paired['agent_decisions_per_cpu_s']:.2f} and × "
+        f"{paired['agent_decisions_per_cpu_s_resets_included']:.2f})"
+        if paired
+        else ""
+    )
     return (
         f" Against the baseline tree in the same run (B = {ba['num_envs']}, best of {ba['rounds']} alternating "
         f"rounds, per CPU s): stepping × {r['agent_decisions_per_cpu_s']:.2f}, with resets × "
-        f"{r['agent_decisions_per_cpu_s_resets_included']:.2f}; seeded trajectories identical: "
+        f"{r['agent_decisions_per_cpu_s_resets_included']:.2f}{median}; seeded trajectories identical: "
         f"{ba['trajectories_identical']}" + ("." if ba["trajectories_identical"] else _rule_episodes_text(ba))
     )
 
