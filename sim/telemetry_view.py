@@ -127,6 +127,8 @@ class TelemetryViewsMixin:
 
     def action_masks(self) -> np.ndarray:
         """Valid actions (B, N, K+3); a failed satellite may only charge."""
+        if feature_codes(self.spec) is None:  # the encoder's layouts: the mask alone (no claims delivered)
+            return self._mask(self.telemetry())
         return self._observe_and_mask()[1]
 
     def _observe_and_mask(self, envs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
