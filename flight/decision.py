@@ -5,8 +5,8 @@ every in-process path (the SITL parity reference, the deployment trace recorder,
 supervised evaluation). It touches no socket, file or clock of its own: the runtime injects its
 clock and a ``mode_after`` hook through which the safe-mode machine sees the policy's health
 before the supervisor reviews the action. :func:`decide_encoded` is the same decision for an
-observation and mask already encoded from the telemetry (the simulator encodes a whole batch
-with the same encoder), so a batched in-process path need not encode each satellite again.
+observation and mask already encoded from the telemetry (the simulator encodes a whole batch,
+bit for bit as the encoder would), so a batched in-process path need not encode each satellite again.
 """
 
 from __future__ import annotations

@@ -227,7 +227,9 @@ def encode(
 ) -> np.ndarray:
     """Turn raw telemetry (batch shape S) into normalised float32 observations of shape S+(obs_dim,).
 
-    This is the only observation encoder: the simulator and the flight runtime both call it.
+    This is the one definition of the observation: the flight runtime calls it; the batched simulator
+    writes the same features from its state in a compiled pass that a test holds to this function bit
+    for bit (:mod:`sim.kernels.observe`; layouts with claim features call it directly).
     ``claims``: the neighbours' intent claims the receivers hold (batch shape S, see
     :mod:`interfaces.intent`), read only by specs with claim features; ``None`` is "no claim heard"
     (with every intent lost, eomarl-v2 encodes exactly the no-sharing situation).
