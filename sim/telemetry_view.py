@@ -41,7 +41,8 @@ _TARGET_CODES = {"priority": kernel.TARGET_PRIORITY, "open": kernel.TARGET_OPEN,
 @functools.lru_cache(maxsize=32)
 def feature_codes(spec: ObservationSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """The compiled observation kernel's layout of ``spec``: (feature codes, target slots, low, high bounds),
-    or None for a layout it does not serve (intent-claim features: those go through the encoder)."""
+    or None for a layout it does not serve (intent-claim features, or any field it does not know: those go
+    through the encoder)."""
     if uses_claims(spec):
         return None
     codes, slots = [], []
@@ -50,7 +51,10 @@ def feature_codes(spec: ObservationSpec) -> tuple[np.ndarray, np.ndarray, np.nda
             codes.append(_SCALAR_CODES[name])
             slots.append(0)
             continue
-        _, slot, part = name.split("_", 2)  # target_<slot>_<part>, the only other kind a spec holds
+        kind, _, rest = name.partition("_")
+        slot, _, part = rest.partition("_")
+        if kind != "target" or not slot.isdigit() or int(slot) >= spec.k or part not in _TARGET_CODES:
+            return None
         codes.append(_TARGET_CODES[part])
         slots.append(int(slot))
     low, high = field_bounds(spec)
