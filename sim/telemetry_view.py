@@ -143,7 +143,10 @@ class TelemetryViewsMixin:
             tel = self.telemetry(envs)
             return encode(tel, self.spec, self.isl.claims(self._constellation(), envs)), self._mask(tel, envs)
         codes, slots, low, high = layout
-        rows = np.arange(self.t.shape[0]) if envs is None else np.asarray(envs, dtype=np.int64).reshape(-1)
+        if envs is None:
+            rows = np.arange(self.t.shape[0])
+        else:  # the env indices, as the array views would select them (a boolean mask, negative indices)
+            rows = np.arange(self.t.shape[0])[np.asarray(envs)].reshape(-1)
         obs = np.empty((rows.shape[0], self.n, codes.shape[0]), dtype=np.float32)
         mask = np.empty((rows.shape[0], self.n, self.k + len(Action)), dtype=bool)
         sat, gs, ecl = self.sat, self._gs, self._ecl

@@ -53,6 +53,8 @@ def test_kernel_equals_the_encoder_along_random_episodes(config):
         mask = info["action_mask"]
         _assert_same(env)
     _assert_same(env, np.array([4, 1]))
+    _assert_same(env, np.array([False, True, False, False, True, True]))
+    _assert_same(env, np.array([-1]))
 
 
 def test_kernel_serves_failed_satellites_and_exhausted_window_lists():
