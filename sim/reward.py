@@ -41,8 +41,7 @@ STAT_KEYS = (
 class CaptureReward:
     """This step's captures, (B, N) each."""
 
-    first: np.ndarray  # a successful capture of a target nobody had imaged
-    unique: np.ndarray  # a first capture whose target no lower-numbered satellite captured this step
+    unique: np.ndarray  # a capture of a target nobody had imaged that no lower-numbered satellite shared
     reward: np.ndarray  # each satellite's share of the priorities
     total: np.ndarray  # (B,): the env's sum of the shares
 
@@ -53,7 +52,7 @@ def capture_reward(env: VectorConstellation, success: np.ndarray) -> CaptureRewa
     Satellite i's share is p / n with n the satellites j of its env whose new capture is the same
     target (one compiled pass per env, :mod:`sim.kernels.reward`)."""
     b, n = success.shape
-    first, unique, reward = np.empty((b, n), dtype=np.bool_), np.empty((b, n), dtype=np.bool_), np.empty((b, n))
+    unique, reward = np.empty((b, n), dtype=np.bool_), np.empty((b, n))
     capture_shares(
         success,
         env.task_tgt,
@@ -61,11 +60,10 @@ def capture_reward(env: VectorConstellation, success: np.ndarray) -> CaptureRewa
         env.imaged_self,
         env.tgt_priority,
         env._list_dirty,
-        first,
         unique,
         reward,
     )
-    return CaptureReward(first=first, unique=unique, reward=reward, total=reward.sum(1))
+    return CaptureReward(unique=unique, reward=reward, total=reward.sum(1))
 
 
 def team_reward(

@@ -7,9 +7,9 @@ from numba import njit
 
 
 @njit(cache=True, error_model="numpy")
-def capture_shares(success, task_tgt, imaged_any, imaged_self, priority, list_dirty, first, unique, reward):
-    """Per env: the successful captures of a target nobody had imaged (``first``), those of them whose
-    target no lower-numbered satellite captured in the same step (``unique``: one per new target), each
+def capture_shares(success, task_tgt, imaged_any, imaged_self, priority, list_dirty, unique, reward):
+    """Per env, of the successful captures of a target nobody had imaged (the step's first captures): those
+    whose target no lower-numbered satellite captured in the same step (``unique``: one per new target), each
     one's share p / n of the priority, n the satellites that captured the same new target (``reward``);
     then the captured targets are marked imaged (by anyone, by the satellite) and the capturing
     satellites' opportunity lists dirty. ``task_tgt`` -1 reads target 0 (masked by success). Only the
@@ -20,7 +20,7 @@ def capture_shares(success, task_tgt, imaged_any, imaged_self, priority, list_di
         m = 0
         for i in range(n):
             f = success[e, i] and not imaged_any[e, max(task_tgt[e, i], 0)]
-            first[e, i], unique[e, i], reward[e, i] = f, False, 0.0
+            unique[e, i], reward[e, i] = False, 0.0
             if f:
                 firsts[m] = i
                 m += 1
