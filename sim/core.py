@@ -168,6 +168,7 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         self._list_dirty = np.ones((b, n), dtype=bool)
         self._up_open = np.full((k, b, n), np.inf)
         self._up_close = np.full((k, b, n), np.inf)
+        self._up_prio = np.zeros((k, b, n))  # the listed targets' priorities (0: empty slot)
         self._wheel = np.zeros((3, b, n))
         self._stats = {key: np.zeros(b) for key in STAT_KEYS}
         # flat-index bases: one integer gather instead of broadcast fancy indexing

@@ -32,12 +32,14 @@ def update_upcoming(env: VectorConstellation, advance: bool = True) -> None:
         env.w_tgt,
         env.w_count,
         env.imaged_self,
+        env.tgt_priority,
         env.t,
         env.ptr,
         env._list_dirty,
         env._up_tgt,
         env._up_open,
         env._up_close,
+        env._up_prio,
         advance,
     )
 

@@ -95,9 +95,9 @@ def start_tasks(env: VectorConstellation, act: np.ndarray) -> TaskStart:
     c_now = env._att  # computed when time last moved (same t0)
     r_hat, v_hat, sun, cos_t, sin_t, radius = env._geo_args(env._geo)
     kt.new_pointing(
-        kind, tgt, env.alive, env.task_active, env.task_kind, env.task_tgt, env.mode, env.mode_tgt, env._tgt_ecef_cf,
-        env.config.num_targets, r_hat, v_hat, sun, cos_t, sin_t, radius, c_now, env._h, new_mode, new_mode_tgt,
-        new_ecef, c_new, trace_m1, length, axis, h_now, h_new, perp, side,
+        kind, tgt, env.alive, env.task_active, env.task_kind, env.task_tgt, env.mode, env.mode_tgt, env.tgt_ecef, r_hat,
+        v_hat, sun, cos_t, sin_t, radius, c_now, env._h, new_mode, new_mode_tgt, new_ecef, c_new, trace_m1, length,
+        axis, h_now, h_new, perp, side,
     )  # fmt: skip
     # numpy's vector arctan2 (sim.kernels): the rotation angle and each wheel's turning point
     theta, turn = np.arctan2(length, trace_m1), np.arctan2(side, perp)

@@ -84,10 +84,10 @@ class TelemetryViewsMixin:
     _duration: float
     _gs: WindowList
     _ecl: WindowList
-    _env_t_base: np.ndarray
     _up_tgt: np.ndarray
     _up_open: np.ndarray
     _up_close: np.ndarray
+    _up_prio: np.ndarray
     _wheel: np.ndarray
     _stats: dict[str, np.ndarray]
     _geo: Geometry
@@ -101,7 +101,7 @@ class TelemetryViewsMixin:
         ec_o, ec_c = self._ecl.current(self.ecl_ptr[sel])
         sat = self.sat
         up_tgt = self._up_tgt[:, sel]
-        prio = np.where(up_tgt >= 0, self.tgt_priority.reshape(-1)[self._env_t_base[sel] + np.maximum(up_tgt, 0)], 0.0)
+        prio = np.where(up_tgt >= 0, self._up_prio[:, sel], 0.0)
         return SatelliteTelemetry(
             battery_charge_j=self.battery_j[sel].copy(),
             battery_capacity_j=np.broadcast_to(sat.battery_capacity_j, (b, n)),
@@ -153,9 +153,9 @@ class TelemetryViewsMixin:
         kernel.observe_and_mask(
             rows, codes, slots, low, high, TIME_LOW, TIME_HIGH, self.spec.time_scale_s, self.t, float(self._duration),
             self.battery_j, sat.battery_capacity_j, self.storage_bits, sat.storage_capacity_bits, self._wheel,
-            sat.wheel_limit_rad_s, self._up_tgt, self._up_open, self._up_close, self.tgt_priority.reshape(-1),
-            self._env_t_base[:, 0], gs.open, gs.close, gs.width, self.gs_ptr, ecl.open, ecl.close, ecl.width,
-            self.ecl_ptr, self.alive, Action.CHARGE.index(self.k), obs, mask,
+            sat.wheel_limit_rad_s, self._up_tgt, self._up_open, self._up_close, self._up_prio, gs.open, gs.close,
+            gs.width, self.gs_ptr, ecl.open, ecl.close, ecl.width, self.ecl_ptr, self.alive,
+            Action.CHARGE.index(self.k), obs, mask,
         )  # fmt: skip
         return obs, mask
 

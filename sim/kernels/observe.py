@@ -45,7 +45,7 @@ def _current(open_, close, base, width, p):
 @njit(cache=True, error_model="numpy")
 def observe_and_mask(
     envs, codes, slots, low, high, time_low, time_high, scale, t, duration, battery_j, battery_cap, storage_bits,
-    storage_cap, wheel, wheel_limit, up_tgt, up_open, up_close, tgt_priority, env_t_base, gs_open, gs_close,
+    storage_cap, wheel, wheel_limit, up_tgt, up_open, up_close, up_prio, gs_open, gs_close,
     gs_width, gs_ptr, ecl_open, ecl_close, ecl_width, ecl_ptr, alive, charge_action, obs, mask,
 ):  # fmt: skip
     """Observations ``obs`` (E, N, D) float32 and masks ``mask`` (E, N, K + 3) of the envs ``envs`` (E,).
@@ -55,7 +55,7 @@ def observe_and_mask(
     before that, an empty target slot encodes priority 0 and ``time_high``. State: env times ``t`` (B,)
     [s], episode length ``duration`` [s], battery [J] and storage [bit] (B, N) with their capacities (N,),
     wheel speeds (3, B, N) and limits (N,) [rad/s], the next-K lists (K, B, N) (target ids, -1 empty;
-    window open and close [s]), target priorities (B * T,) from ``env_t_base`` (B,), and the station and
+    window open and close [s], the targets' priorities), and the station and
     eclipse window lists (flat (N * width,), pointers (B, N)). The mask: listed captures; downlink while
     the station window is open; desaturate and charge always; a satellite not ``alive`` only charges.
     """
@@ -87,7 +87,7 @@ def observe_and_mask(
                 if tid < 0:
                     value[at], value[at + 1], value[at + 2] = 0.0, time_high, time_high
                 else:
-                    value[at] = tgt_priority[env_t_base[e] + tid]
+                    value[at] = up_prio[s, e, i]
                     value[at + 1] = _time_feature(up_open[s, e, i], now, scale, time_low, time_high)
                     value[at + 2] = _time_feature(up_close[s, e, i], now, scale, time_low, time_high)
             for j in range(d):

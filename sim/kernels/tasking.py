@@ -55,13 +55,14 @@ def decode(act, k, task_of_action, up_tgt, up_open, up_close, kind, tgt, cap_ope
 
 @njit(cache=True, error_model="numpy")
 def new_pointing(
-    kind, tgt, alive, task_active, task_kind, task_tgt, mode, mode_tgt, tgt_ecef, t_count, r_hat, v_hat, sun,
+    kind, tgt, alive, task_active, task_kind, task_tgt, mode, mode_tgt, tgt_ecef, r_hat, v_hat, sun,
     cos_t, sin_t, radius, c_now, h, out_mode, out_mode_tgt, out_ecef, c_new, trace_m1, length, axis, h_now,
     h_new, perp, side,
 ):  # fmt: skip
     """Per satellite: the pointing mode of its task ``kind`` (capture: the target, downlink: the Hill
-    frame, else the Sun), its target's ECEF vector (``tgt_ecef`` (3, B * T)), the DCM ``c_new``, and of the
-    rotation from ``c_now``: tr R - 1, |v| and the unit axis; the momentum ``h`` in both body frames and,
+    frame, else the Sun), its target's ECEF vector (``tgt_ecef`` (B, T, 3): one record per target), the
+    DCM ``c_new``, and of the rotation from ``c_now``: tr R - 1, |v| and the unit axis; the momentum ``h``
+    in both body frames and,
     for the momentum-limited slew time, its parts perpendicular to (``perp``) and across (``side`` =
     -axis x h) the axis. Only satellites that start a task (live, not continuing theirs) are computed;
     the others get zero rotation and momentum parts."""
@@ -78,8 +79,8 @@ def new_pointing(
             m = TARGET if k == CAPTURE else (HILL if k == DOWNLINK else SUN)
             mt = tgt[e, i] if k == CAPTURE else mode_tgt[e, i]
             out_mode[e, i], out_mode_tgt[e, i] = m, mt
-            col = e * t_count + max(mt, 0)
-            ecef = (tgt_ecef[0, col], tgt_ecef[1, col], tgt_ecef[2, col])
+            row = max(mt, 0)
+            ecef = (tgt_ecef[e, row, 0], tgt_ecef[e, row, 1], tgt_ecef[e, row, 2])
             out_ecef[0, e, i], out_ecef[1, e, i], out_ecef[2, e, i] = ecef
             cn = mode_frame(m, vec_at(r_hat, e, i), vec_at(v_hat, e, i), s_e, ecef, cos_t[e], sin_t[e], radius[i])
             put_dcm(c_new, e, i, cn)

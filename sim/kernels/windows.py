@@ -36,17 +36,21 @@ def update_upcoming_lists(
     w_tgt: np.ndarray,
     w_count: np.ndarray,
     imaged_self: np.ndarray,
+    tgt_priority: np.ndarray,
     t: np.ndarray,
     ptr: np.ndarray,
     dirty: np.ndarray,
     up_tgt: np.ndarray,
     up_open: np.ndarray,
     up_close: np.ndarray,
+    up_prio: np.ndarray,
     advance: bool,
 ) -> None:
     """Advance the target-window pointers (B, N) past the windows closed by the env times t (B,) (with
     ``advance``) and rewrite the next-K lists (K, B, N) of the rows whose pointer moved or that are
-    ``dirty`` (cleared here). Windows (B, N, W) are sorted by close time, so the ones left are open."""
+    ``dirty`` (cleared here). Windows (B, N, W) are sorted by close time, so the ones left are open.
+    Each listed target's priority (``tgt_priority`` (B, T)) is copied into ``up_prio`` (0 on an empty
+    slot), so the observation reads it with the list instead of from the episode's target table."""
     b, n, width = w_close.shape
     k = up_tgt.shape[0]
     for e in range(b):
@@ -70,11 +74,13 @@ def update_upcoming_lists(
                 up_tgt[slot, e, i] = tgt
                 up_open[slot, e, i] = w_open[e, i, pos]
                 up_close[slot, e, i] = w_close[e, i, pos]
+                up_prio[slot, e, i] = tgt_priority[e, tgt]
                 slot += 1
             for s in range(slot, k):
                 up_tgt[s, e, i] = -1
                 up_open[s, e, i] = np.inf
                 up_close[s, e, i] = np.inf
+                up_prio[s, e, i] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
