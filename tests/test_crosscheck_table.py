@@ -79,6 +79,34 @@ def test_run_table_writes_each_row_and_resumes(tmp_path, monkeypatch):
     table.run_table(tmp_path, scenarios=["single"], policies=["greedy"], episodes=3)
     assert calls == [("single", "greedy")]
     assert len(json.loads((tmp_path / table.TABLE_JSON).read_text())["rows"]) == 6
+    # remeasure runs the named rows again, in both simulators, and replaces them in place
+    calls.clear()
+    monkeypatch.setattr(
+        transfer,
+        "run_transfer",
+        lambda scenario, policies, episodes, seed=0, progress=None, on_row=None, **_: [
+            (calls.append((scenario, p)), on_row(_row(scenario, p, [40.0] * episodes, [60.0] * episodes)))
+            for p in policies
+        ],
+    )
+    table.run_table(tmp_path, scenarios=["cluster"], policies=["random"], episodes=2, remeasure=True)
+    assert calls == [("cluster", "random")]
+    rows = {(r["scenario"], r["policy"]): r for r in json.loads((tmp_path / table.TABLE_JSON).read_text())["rows"]}
+    assert len(rows) == 6 and rows[("cluster", "random")]["bsk"]["return"] == [60.0, 60.0]
+    assert (
+        not rows[("cluster", "random")]["verdict"]["return_ok"] and rows[("cluster", "greedy")]["verdict"]["return_ok"]
+    )
+
+
+def test_remeasure_needs_named_rows():
+    from typer.testing import CliRunner
+
+    from ground.cli.crosscheck import crosscheck_app
+
+    res = CliRunner().invoke(crosscheck_app, ["table", "--remeasure"])
+    assert res.exit_code == 2 and "--remeasure needs the rows named with --scenario" in res.output
+    res = CliRunner().invoke(crosscheck_app, ["table", "--remeasure", "--scenario", "single", "--refresh-ours"])
+    assert res.exit_code == 2 and "not --refresh-ours" in res.output
 
 
 def test_wheel_trace_markdown_reads_a_summary():

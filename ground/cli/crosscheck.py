@@ -17,6 +17,7 @@ import typer
 from rich.markup import escape
 
 from ground.cli.common import console, friendly, input_dir, number, output_dir
+from ground.cli.errors import OptionError
 from interfaces.baselines import RULE_CHOICES
 
 crosscheck_app = typer.Typer(
@@ -237,10 +238,18 @@ def table_command(
     refresh_ours: bool = typer.Option(
         False, "--refresh-ours", help="recompute only our simulator's side of the rows there (no Basilisk)"
     ),
+    remeasure: bool = typer.Option(
+        False, "--remeasure", help="run the rows of --scenario again in both simulators and replace them"
+    ),
     out: Path = typer.Option(Path("results/crosscheck"), help="output folder (transfer_table.json|md)"),
 ) -> None:
     """The transfer table over every paper scenario; resumes (rows already there are skipped)."""
     _check_common(seed=seed, out=out, episodes=episodes)
+    if remeasure and (refresh_ours or not scenario):
+        raise OptionError(
+            "--remeasure needs the rows named with --scenario (and --policy), and not --refresh-ours: "
+            "it runs those rows again in both simulators"
+        )
     from ground.crosscheck.table import DEFAULT_POLICIES, TABLE_MD, run_table
     from ground.crosscheck.table import refresh_ours as refresh
 
@@ -257,6 +266,7 @@ def table_command(
             seed=seed,
             meta=_meta(),
             progress=say,
+            remeasure=remeasure,
         )
     console.print((out / TABLE_MD).read_text() if (out / TABLE_MD).exists() else "no rows")
 

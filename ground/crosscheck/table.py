@@ -3,7 +3,9 @@
 One row per (scenario, policy) with per-episode statistics of both simulators
 (:func:`ground.crosscheck.transfer.run_transfer`). The table is written after every row
 (atomically), and a rerun skips the rows already there with enough episodes (``resume``),
-so a long Basilisk job can be stopped and continued. ``refresh_ours`` recomputes only our
+so a long Basilisk job can be stopped and continued; ``remeasure`` runs the named rows again (both
+simulators, in this process: a row measured late in a long Basilisk process can be measured afresh)
+and replaces them. ``refresh_ours`` recomputes only our
 simulator's side of every row (the BSK-RL side depends on the episode draw only, which is
 fixed by the seed), so a simulator change is re-measured without rerunning Basilisk.
 
@@ -136,8 +138,10 @@ def run_table(
     seed: int = 0,
     meta: dict | None = None,
     progress: Callable[[str], None] | None = None,
+    remeasure: bool = False,
 ) -> dict:
-    """Run the missing rows (both simulators) and write the table after each one; returns it."""
+    """Run the missing rows (both simulators; with ``remeasure`` also the ones there) and write the table
+    after each one; returns it."""
     from ground.crosscheck.transfer import run_transfer
 
     path = Path(out) / TABLE_JSON
@@ -148,7 +152,8 @@ def run_table(
         todo = [
             p
             for p in policies
-            if not (have.get((name, p)) and have[(name, p)]["episodes"] >= episodes and have[(name, p)]["seed"] == seed)
+            if remeasure
+            or not (have.get((name, p)) and have[(name, p)]["episodes"] >= episodes and have[(name, p)]["seed"] == seed)
         ]
         if not todo:
             continue
