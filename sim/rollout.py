@@ -20,6 +20,7 @@ import numpy as np
 from interfaces.baselines import RULE_NAMES, rule_policy
 from sim.config import ConfigError, ScenarioConfig
 from sim.core import VectorConstellation
+from sim.reward import STAT_KEYS
 
 PolicyFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """(obs (B, N, obs_dim), mask (B, N, A)) -> actions (B, N)."""
@@ -30,17 +31,7 @@ PolicyFactory = Callable[[VectorConstellation], PolicyFn]
 StepHook = Callable[[VectorConstellation, np.ndarray, np.ndarray, dict], None]
 """(env, actions (B, N), team reward (B,), step info) -> None, after every step."""
 
-EPISODE_FIELDS = (
-    "return",
-    "unique_captures",
-    "priority_captured",
-    "captures",
-    "downlinked_bits",
-    "failures",
-    "steps",
-    "invalid_actions",
-    "sim_time_s",
-)
+EPISODE_FIELDS = STAT_KEYS
 """Per-episode statistics the runner returns (the simulator's episode record), plus ``cut_short``."""
 
 MAX_STEPS_PER_EPISODE = 20_000
