@@ -89,6 +89,7 @@ def test_short_transfer_greedy_single():
     r = rows[0]
     ours, bsk = r["ours"]["return"][0], r["bsk"]["return"][0]
     assert bsk > 0 and abs(ours - bsk) <= 0.25 * bsk
+    assert r["measured_utc"].endswith("Z") and r["row_in_process"] >= 1
 
 
 def test_short_period_terms_match_basilisk_clmeanoscmap():

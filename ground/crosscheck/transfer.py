@@ -119,6 +119,15 @@ def _reviewer(spec, n: int, config: SupervisorConfig | None):
     return review
 
 
+_ROWS_MEASURED = [0]
+
+
+def _next_row_of_process() -> int:
+    """How many rows this process has finished, this one included."""
+    _ROWS_MEASURED[0] += 1
+    return _ROWS_MEASURED[0]
+
+
 def run_transfer(
     scenario: str,
     policies: list[str],
@@ -129,7 +138,10 @@ def run_transfer(
     on_row: Callable[[dict], None] | None = None,
     supervisor: SupervisorConfig | None = None,
 ) -> list[dict]:
-    """Rows {scenario, policy, episodes, seed, ours: {stat: [per episode]}, bsk: {...}, wall_s}.
+    """Rows {scenario, policy, episodes, seed, ours: {stat: [per episode]}, bsk: {...}, wall_s,
+    measured_utc, row_in_process} (``measured_utc``: when the row was finished, ISO 8601;
+    ``row_in_process``: 1 for the first row this process measured, 2 for the next, ...: a row measured
+    late in one long Basilisk process is told apart from one measured afresh).
 
     ``supervisor``: pass every action of every policy through the flight supervisor (the row's
     policy label gets ``+supervisor``).
@@ -180,6 +192,8 @@ def run_transfer(
                     f"{cfg.name} {row['policy']} episode {e + 1}/{episodes}: return ours {res_o['return']:.1f}"
                     f" / BSK {res_b['return']:.1f} ({t2 - t1:.0f} s in BSK-RL)"
                 )
+        row["measured_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        row["row_in_process"] = _next_row_of_process()
         rows.append(row)
         if on_row is not None:
             on_row(row)
