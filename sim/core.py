@@ -133,7 +133,6 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         self.w_tgt = np.full((b, n, width), -1, dtype=np.int64)
         self.w_count = np.zeros((b, n), dtype=np.int64)
         self.tgt_ecef = np.zeros((b, t, 3))  # target unit vectors, ECEF
-        self._tgt_ecef_cf = np.zeros((3, b * t))  # the same, component-first, flat over (env, target)
         self.tgt_priority = np.zeros((b, t))
         self.imaged_any = np.zeros((b, t), dtype=bool)
         self.imaged_self = np.zeros((b, n, t), dtype=bool)
@@ -213,7 +212,6 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         draws = [draw_episode(cfg, self._rngs[e]) for e in envs]
         pts, priority = episode_targets(cfg, draws)
         self.tgt_ecef[envs] = pts
-        self._tgt_ecef_cf.reshape(3, self.num_envs, -1)[:, envs] = to_first(pts)  # component-first copy (sim.frames)
         self.tgt_priority[envs] = priority
         w_open, w_close, w_tgt, count = target_windows(self._params, pts, self._cos_img, self._duration)
         if w_open.shape[1] > self.w_open.shape[2]:

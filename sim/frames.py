@@ -23,8 +23,8 @@ class FramesMixin:
     jd0: float
     pole_frame: np.ndarray
     theta0: float
-    _tgt_ecef_cf: np.ndarray
     mode: np.ndarray
+    tgt_ecef: np.ndarray
     slew_start: np.ndarray
     slew_dur: np.ndarray
     _states: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -56,8 +56,8 @@ class FramesMixin:
 
     def _target_ecef(self, tgt: np.ndarray) -> np.ndarray:
         """ECEF unit vectors (3, B, N) of target ids (B, N) (-1 reads target 0; callers mask it)."""
-        # from the component-first copy (3, B * T) the reset keeps: one gather, already contiguous
-        return np.take(self._tgt_ecef_cf, self._env_t_base + np.maximum(tgt, 0), axis=1)
+        rows = self.tgt_ecef.reshape(-1, 3)[self._env_t_base + np.maximum(tgt, 0)]  # one gather of (B, T, 3) records
+        return np.ascontiguousarray(to_first(rows))
 
     def _boresight(self, geo: Geometry, mode: np.ndarray, tgt_ecef: np.ndarray) -> np.ndarray:
         """Imager boresight direction (not normalised), (3, B, N), for the given modes and targets.

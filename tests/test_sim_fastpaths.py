@@ -14,7 +14,7 @@ from sim.attitude import NADIR, SUN, TARGET, momentum_transfer_time_reference_s,
 from sim.constants import R_EARTH_M
 from sim.orbit import CircularOrbits, ecef_to_eci_components
 from sim.rows import row_any, row_count, row_min
-from sim.vec3 import select, to_first
+from sim.vec3 import select
 
 
 def _bench():
@@ -25,13 +25,15 @@ def _bench():
     return module
 
 
-def test_target_directions_match_the_row_gather():
+def test_target_directions_are_each_envs_target_records():
     env = VectorConstellation("cluster", num_envs=3, seed=5)
     rng = np.random.default_rng(0)
     tgt = rng.integers(-1, env.config.num_targets, (3, env.n))
-    reference = to_first(env.tgt_ecef.reshape(-1, 3)[env._env_t_base + np.maximum(tgt, 0)])
     got = env._target_ecef(tgt)
-    assert got.flags.c_contiguous and np.array_equal(got, reference)
+    assert got.shape == (3, 3, env.n) and got.flags.c_contiguous
+    for e in range(3):
+        for i in range(env.n):  # target -1 reads target 0 (callers mask it)
+            assert np.array_equal(got[:, e, i], env.tgt_ecef[e, max(tgt[e, i], 0)])
 
 
 def test_boresights_match_the_three_mode_formula():

@@ -62,10 +62,9 @@ def new_pointing(
     """Per satellite: the pointing mode of its task ``kind`` (capture: the target, downlink: the Hill
     frame, else the Sun), its target's ECEF vector (``tgt_ecef`` (B, T, 3): one record per target), the
     DCM ``c_new``, and of the rotation from ``c_now``: tr R - 1, |v| and the unit axis; the momentum ``h``
-    in both body frames and,
-    for the momentum-limited slew time, its parts perpendicular to (``perp``) and across (``side`` =
-    -axis x h) the axis. Only satellites that start a task (live, not continuing theirs) are computed;
-    the others get zero rotation and momentum parts."""
+    in both body frames and, for the momentum-limited slew time, its parts perpendicular to (``perp``) and
+    across (``side`` = -axis x h) the axis. Only satellites that start a task (live, not continuing
+    theirs) are computed; the others get zero rotation and momentum parts."""
     b, n = kind.shape
     for e in range(b):
         s_e = (sun[0, e], sun[1, e], sun[2, e])
