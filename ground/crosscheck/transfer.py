@@ -21,6 +21,7 @@ telemetry the adapter built.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -119,13 +120,8 @@ def _reviewer(spec, n: int, config: SupervisorConfig | None):
     return review
 
 
-_ROWS_MEASURED = [0]
-
-
-def _next_row_of_process() -> int:
-    """How many rows this process has finished, this one included."""
-    _ROWS_MEASURED[0] += 1
-    return _ROWS_MEASURED[0]
+_ROWS_OF_PROCESS = itertools.count(1)
+"""Numbers the rows this process finishes: 1, 2, ..."""
 
 
 def run_transfer(
@@ -193,7 +189,7 @@ def run_transfer(
                     f" / BSK {res_b['return']:.1f} ({t2 - t1:.0f} s in BSK-RL)"
                 )
         row["measured_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-        row["row_in_process"] = _next_row_of_process()
+        row["row_in_process"] = next(_ROWS_OF_PROCESS)
         rows.append(row)
         if on_row is not None:
             on_row(row)
