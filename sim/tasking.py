@@ -95,7 +95,7 @@ def start_tasks(env: VectorConstellation, act: np.ndarray) -> TaskStart:
     c_now = env._att  # computed when time last moved (same t0)
     r_hat, v_hat, sun, cos_t, sin_t, radius = env._geo_args(env._geo)
     kt.new_pointing(
-        kind, tgt, env.alive, env.task_active, env.task_kind, env.task_tgt, env.mode, env.mode_tgt, env.tgt_ecef, r_hat,
+        kind, tgt, env.alive, env.task_active, env.task_kind, env.task_tgt, env.mode_tgt, env.tgt_ecef, r_hat,
         v_hat, sun, cos_t, sin_t, radius, c_now, env._h, new_mode, new_mode_tgt, new_ecef, c_new, trace_m1, length,
         axis, h_now, h_new, perp, side,
     )  # fmt: skip

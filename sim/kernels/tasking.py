@@ -55,7 +55,7 @@ def decode(act, k, task_of_action, up_tgt, up_open, up_close, kind, tgt, cap_ope
 
 @njit(cache=True, error_model="numpy")
 def new_pointing(
-    kind, tgt, alive, task_active, task_kind, task_tgt, mode, mode_tgt, tgt_ecef, r_hat, v_hat, sun,
+    kind, tgt, alive, task_active, task_kind, task_tgt, mode_tgt, tgt_ecef, r_hat, v_hat, sun,
     cos_t, sin_t, radius, c_now, h, out_mode, out_mode_tgt, out_ecef, c_new, trace_m1, length, axis, h_now,
     h_new, perp, side,
 ):  # fmt: skip
