@@ -8,9 +8,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from sim.ephemeris import earth_rotation_angle, solar_flux_scale, sun_position
+from sim.ephemeris import IAU_EARTH_RATE_RAD_S
 from sim.geometry import Geometry
 from sim.kernels import pointing as kp
+from sim.kernels.ephemeris import earth_and_sun
 from sim.satellites import SatelliteArrays
 from sim.vec3 import to_first
 
@@ -42,13 +43,20 @@ class FramesMixin:
     _geo: Geometry
 
     def _geometry_at(self, t: np.ndarray) -> Geometry:
-        """Satellite, Sun and Earth-rotation geometry of every satellite at env times t (B,)."""
-        r_hat, v_hat = self._states(t[:, None])
-        sun, distance_au = sun_position(self.jd0 + t / 86400.0, self.pole_frame)
-        theta = earth_rotation_angle(self.theta0, t)[:, None]
-        flux = solar_flux_scale(distance_au)[:, None]
-        sun_cf = to_first(sun)[:, :, None]  # (3, B, 1)
-        return Geometry(r_hat, v_hat, sun_cf, theta, np.cos(theta), np.sin(theta), flux)
+        """Satellite, Sun and Earth-rotation geometry of every satellite at env times t (B,): the orbit
+        states (:mod:`sim.orbit`) and the Sun, the Earth rotation angle and the flux scale
+        (:func:`sim.ephemeris.sun_position`, :func:`sim.ephemeris.earth_rotation_angle`,
+        :func:`sim.ephemeris.solar_flux_scale`) in one compiled pass (:func:`sim.kernels.ephemeris.earth_and_sun`)."""
+        t = np.ascontiguousarray(t, dtype=np.float64).reshape(-1)
+        r_hat, v_hat = self._states(t)
+        b = t.shape[0]
+        sun, per_env = np.empty((3, b, 1)), np.empty((4, b, 1))
+        theta, cos_t, sin_t, flux = per_env
+        earth_and_sun(
+            t, float(self.jd0), float(self.theta0), IAU_EARTH_RATE_RAD_S, self.pole_frame, sun.reshape(3, b),
+            theta.reshape(-1), cos_t.reshape(-1), sin_t.reshape(-1), flux.reshape(-1),
+        )  # fmt: skip
+        return Geometry(r_hat, v_hat, sun, theta, cos_t, sin_t, flux)
 
     def _geometry(self) -> None:
         """Cache the geometry at the current env times (reused by the next step's new tasks)."""

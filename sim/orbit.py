@@ -200,22 +200,11 @@ class CommonRateStates:
     def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States at times t (B, 1) for every satellite: (3, B, N) each (the angle addition and
         :func:`state_from_angles` in one compiled pass, :mod:`sim.kernels.orbit`)."""
-        x, y = (self.ud * t).reshape(-1), (self.raan_d * t).reshape(-1)
-        shape = (3, x.size, self.cu0.size)
+        t = np.ascontiguousarray(t, dtype=np.float64).reshape(-1)
+        shape = (3, t.size, self.cu0.size)
         r_hat, v_hat = np.empty(shape), np.empty(shape)
         common_rate_states(
-            self.cu0,
-            self.su0,
-            self.cn0,
-            self.sn0,
-            self.ci,
-            self.si,
-            np.cos(x),
-            np.sin(x),
-            np.cos(y),
-            np.sin(y),
-            r_hat,
-            v_hat,
+            self.cu0, self.su0, self.cn0, self.sn0, self.ci, self.si, self.ud, self.raan_d, t, r_hat, v_hat
         )
         return r_hat, v_hat
 

@@ -235,3 +235,27 @@ def test_tracking_energy_moves_the_wheels_to_the_settled_speeds_under_the_limit_
     a = hold_a.T[:, None, :]
     d = 0.2 * dt[:, None] * np.where(w >= a, w, (a**2 + w**2) / (2 * a))
     np.testing.assert_allclose(got, ((np.maximum(d, np.abs(d_ke)) + d_ke) / 2 / 0.5).sum(0), rtol=1e-10)
+
+
+def test_geometry_pass_equals_the_ephemeris_functions_bit_for_bit():
+    """The per-env geometry kernel is sun_position, earth_rotation_angle and solar_flux_scale evaluated
+    in one pass: the same numbers to the last bit, at times through a year."""
+    from sim import VectorConstellation
+    from sim.ephemeris import earth_rotation_angle, solar_flux_scale, sun_position
+    from sim.orbit import eci_state_components
+
+    env = VectorConstellation("cluster", num_envs=2, seed=0)
+    t = np.array([0.0, 0.5, 1234.5678, 5700.0, 86400.0 * 91.3, 86400.0 * 200.7])
+    geo = env._geometry_at(t)
+    sun, distance = sun_position(env.jd0 + t / 86400.0, env.pole_frame)
+    theta = earth_rotation_angle(env.theta0, t)
+    np.testing.assert_array_equal(geo.sun[:, :, 0], sun.T)
+    np.testing.assert_array_equal(geo.theta[:, 0], theta)
+    np.testing.assert_array_equal(geo.cos_theta[:, 0], np.cos(theta))
+    np.testing.assert_array_equal(geo.sin_theta[:, 0], np.sin(theta))
+    np.testing.assert_array_equal(geo.flux_scale[:, 0], solar_flux_scale(distance))
+    assert 0.96 < geo.flux_scale.min() < 0.97 < 1.03 < geo.flux_scale.max() < 1.04  # July and January
+    # inside an episode the shared-rate states are the direct form to CommonRateStates.applies' 1e-6 rad
+    r_hat, v_hat = eci_state_components(env._params, t[:4, None])
+    np.testing.assert_allclose(geo.r_hat[:, :4], r_hat, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(geo.v_hat[:, :4], v_hat, rtol=0, atol=1e-6)

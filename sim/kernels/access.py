@@ -20,7 +20,7 @@ SHARED_INCLINATION = 1e-7
 """Largest difference of sin i and cos i between rows that reuse one set of crossing terms: a shift
 of the crossing by ~1e-7 rad moves a candidate's seed time by < 0.1 ms, which the closest-approach
 step and the Newton refinement remove, and the prefilter's margin (> 1e-2 rad) does not notice."""
-NEWTON_STEPS = 2  # from the model's ~0.2 ms edge error, 2 steps reach the ~1e-9 s float floor
+NEWTON_STEPS = 2  # the model's edges are ~50 ms off (median; 0.13 s p99.9): 2 steps reach ~1e-9 s
 
 
 @njit(cache=True, error_model="numpy")

@@ -15,15 +15,18 @@ def _put_state(cu, su, cn, sn, c, s, r_hat, v_hat, e, i):
 
 
 @njit(cache=True, error_model="numpy")
-def common_rate_states(cu0, su0, cn0, sn0, ci, si, cx, sx, cy, sy, r_hat, v_hat):
-    """Unit position and velocity (3, B, N) into ``r_hat``/``v_hat`` from each satellite's cos/sin of u0,
-    of the node and of the inclination (N,) and each time's cos/sin of the angles u' t and Omega' t (B,),
-    combined by the angle-addition formulas (:class:`sim.orbit.CommonRateStates`)."""
+def common_rate_states(cu0, su0, cn0, sn0, ci, si, ud, raan_d, t, r_hat, v_hat):
+    """Unit position and velocity (3, B, N) into ``r_hat``/``v_hat`` at env times ``t`` (B,) [s] from each
+    satellite's cos/sin of u0, of the node and of the inclination (N,) and the rates u' and Omega'
+    [rad/s] they share: cos/sin of u' t and Omega' t once per env, combined by the angle-addition
+    formulas (:class:`sim.orbit.CommonRateStates`)."""
     b, n = r_hat.shape[1], r_hat.shape[2]
     for e in range(b):
+        x, y = ud * t[e], raan_d * t[e]
+        cx, sx, cy, sy = np.cos(x), np.sin(x), np.cos(y), np.sin(y)
         for i in range(n):
-            cu, su = cu0[i] * cx[e] - su0[i] * sx[e], su0[i] * cx[e] + cu0[i] * sx[e]
-            cn, sn = cn0[i] * cy[e] - sn0[i] * sy[e], sn0[i] * cy[e] + cn0[i] * sy[e]
+            cu, su = cu0[i] * cx - su0[i] * sx, su0[i] * cx + cu0[i] * sx
+            cn, sn = cn0[i] * cy - sn0[i] * sy, sn0[i] * cy + cn0[i] * sy
             _put_state(cu, su, cn, sn, ci[i], si[i], r_hat, v_hat, e, i)
 
 
