@@ -14,7 +14,8 @@ BSK_PROJECT_DEPS := "numpy>=1.26" "gymnasium>=1.0" "pettingzoo>=1.24" "pydantic>
 CROSSCHECK_EPISODES ?= 3
 CROSSCHECK_BUNDLE ?=
 
-.PHONY: bsk-venv crosscheck crosscheck-physics crosscheck-slew crosscheck-table crosscheck-transfer crosscheck-test crosscheck-report
+.PHONY: bsk-venv crosscheck crosscheck-physics crosscheck-slew crosscheck-table crosscheck-transfer crosscheck-test crosscheck-report \
+	crosscheck-studies
 
 bsk-venv: $(BSK_STAMP)
 
@@ -50,6 +51,11 @@ crosscheck-transfer: $(BSK_STAMP)
 			--scenario $$s --episodes $(CROSSCHECK_EPISODES) $(if $(CROSSCHECK_BUNDLE),--bundle $(CROSSCHECK_BUNDLE)) \
 			|| exit 1; \
 	done
+
+# the four-satellite studies' trained runs (eomarl experiment multi / coordination) played in BSK-RL
+# (resumes; then `eomarl experiment page` renders docs/results.md's BSK-RL table)
+crosscheck-studies: $(BSK_STAMP)
+	BSK_PY=$(BSK_BIN)/python BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) nice scripts/study_basilisk_eval.sh
 
 crosscheck-test: $(BSK_STAMP)
 	BSK_SUPPORT_DATA_CACHE=$(CURDIR)/$(BSK_CACHE) $(BSK_BIN)/python -m pytest -q -p no:cacheprovider \
