@@ -1,4 +1,4 @@
-"""Regression tests for the defects of the paper's training code (described in docs/results.md).
+"""Regression tests for the defects of the paper's training code (described in docs/paper.md).
 
 1. actions after the first episode were computed from stale buffer observations;
 2. HAPPO's value normaliser was never updated, and advantages mixed scales;

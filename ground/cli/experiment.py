@@ -158,6 +158,34 @@ for _name, _doc in _DOCS.items():
     experiment_app.command(_name)(_command(_name, _doc))
 
 
+@_friendly
+def page(
+    path: Path = typer.Option(Path("docs/results.md"), "--page", help="the results page whose tables to render"),
+    results: Path = typer.Option(Path("results"), "--results", help="folder of the studies' CSV folders"),
+    check: bool = typer.Option(False, "--check", help="only list stale tables; exit 1 if there are any"),
+) -> None:
+    """Render the results page's marked tables from the studies' committed CSVs (no hand-copied numbers)."""
+    from ground.experiments.results_page import marked_tables, refresh_page
+    from ground.io import write_bytes_atomic
+
+    input_file(path, "--page")
+    text = path.read_text()
+    new, changed = refresh_page(text, results)
+    names = marked_tables(text)
+    if check:
+        for name in names:
+            console.print(f"{name}: {'[red]stale[/]' if name in changed else 'up to date'}")
+        if changed:
+            raise typer.Exit(code=1)
+        return
+    if changed:
+        write_bytes_atomic(path, new.encode())
+    console.print(f"{path}: {len(names)} tables, {len(changed)} rewritten ({', '.join(changed) or 'none'})")
+
+
+experiment_app.command("page")(page)
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``experiment`` command group to ``app`` (the ``eomarl`` CLI)."""
     app.add_typer(experiment_app, name="experiment")
