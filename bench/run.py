@@ -32,6 +32,18 @@ BENCHES = (
 RESULTS = Path(__file__).parent / "results"
 
 
+def cpu_model() -> str:
+    """The processor's model name (``/proc/cpuinfo``; ``platform.processor()`` elsewhere): absolute rates
+    differ by up to 2x between machines, so each result says which one it came from."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="small sizes (CI smoke)")
@@ -55,6 +67,7 @@ def main(argv: list[str] | None = None) -> None:
             "load_average_1_5_15_start": [round(x, 2) for x in load_start],
             "load_average_1_5_15_end": [round(x, 2) for x in os.getloadavg()],
             "machine": platform.platform(),
+            "cpu": cpu_model(),
             "python": platform.python_version(),
             "date": datetime.now(UTC).isoformat(timespec="seconds"),
         }

@@ -39,13 +39,14 @@ def _load_text(result: dict) -> str:
     """The machine load a benchmark ran under (start of the run where recorded, else its end): its own
     record (the simulator benchmark's) or the one ``bench.run`` keeps in ``_meta``."""
     meta = result.get("_meta", {})
+    cpu = f" of an {meta['cpu']}" if meta.get("cpu") else ""
     for source, key, when in (
         (result, "load_average_1_5_15_start", "at the start"),
         (result, "load_average_1_5_15", "at the end"),
         (meta, "load_average_1_5_15_start", "at the start"),
     ):
         if key in source:
-            return f" (load average {source[key][0]:.1f} on 2 cores {when} of the run)"
+            return f" (load average {source[key][0]:.1f} on 2 cores{cpu} {when} of the run)"
     return ""
 
 

@@ -27,3 +27,10 @@ def test_changed_digests_come_with_the_rule_episode_check():
     text = table._before_after_text({"before_after": ba})
     assert "14 of 15 scenario-rule rows (3 rules x 5 scenarios x 8 episodes)" in text
     assert table._before_after_text({"before_after": {**ba, "trajectories_identical": True}}).endswith("True.")
+
+
+def test_the_load_note_names_the_processor_a_result_came_from():
+    meta = {"load_average_1_5_15_start": [0.6, 0.5, 0.2], "cpu": "AMD EPYC"}
+    assert table._load_text({"_meta": meta}) == " (load average 0.6 on 2 cores of an AMD EPYC at the start of the run)"
+    del meta["cpu"]
+    assert table._load_text({"_meta": meta}) == " (load average 0.6 on 2 cores at the start of the run)"
