@@ -143,6 +143,7 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         self._torque = np.zeros((3, b, n))  # disturbance torque, inertial [N m]
         self.alive = np.ones((b, n), dtype=bool)
         self.ptr = np.zeros((b, n), dtype=np.int64)
+        self._next_close = np.full((b, n), np.inf)  # close time of each pointer's window (sim.kernels.windows)
         self.gs_ptr = np.zeros((b, n), dtype=np.int64)
         self.ecl_ptr = np.zeros((b, n), dtype=np.int64)
         self.task_active = np.zeros((b, n), dtype=bool)

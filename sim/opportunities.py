@@ -35,6 +35,7 @@ def update_upcoming(env: VectorConstellation, advance: bool = True) -> None:
         env.tgt_priority,
         env.t,
         env.ptr,
+        env._next_close,
         env._list_dirty,
         env._up_tgt,
         env._up_open,

@@ -15,7 +15,7 @@ def _scan_from_scratch(env: VectorConstellation) -> tuple[np.ndarray, ...]:
     prio = np.zeros((k, b, n))
     update_upcoming_lists(
         env.w_open, env.w_close, env.w_tgt, env.w_count, env.imaged_self, env.tgt_priority, env.t, env.ptr.copy(),
-        np.ones((b, n), dtype=bool), *up, prio, False,
+        np.full((b, n), np.inf), np.ones((b, n), dtype=bool), *up, prio, False,
     )  # fmt: skip
     return (*up, prio)
 

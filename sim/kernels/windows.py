@@ -39,6 +39,7 @@ def update_upcoming_lists(
     tgt_priority: np.ndarray,
     t: np.ndarray,
     ptr: np.ndarray,
+    next_close: np.ndarray,
     dirty: np.ndarray,
     up_tgt: np.ndarray,
     up_open: np.ndarray,
@@ -50,18 +51,23 @@ def update_upcoming_lists(
     ``advance``) and rewrite the next-K lists (K, B, N) of the rows whose pointer moved or that are
     ``dirty`` (cleared here). Windows (B, N, W) are sorted by close time, so the ones left are open.
     Each listed target's priority (``tgt_priority`` (B, T)) is copied into ``up_prio`` (0 on an empty
-    slot), so the observation reads it with the list instead of from the episode's target table."""
+    slot), so the observation reads it with the list instead of from the episode's target table.
+    ``next_close`` (B, N) keeps the close time [s] of each pointer's window (+inf past the last), written
+    for every row rewritten: a row whose window is still open and that is not dirty is skipped without
+    reading its windows (most rows, most steps: a row's windows are a cache miss away)."""
     b, n, width = w_close.shape
     k = up_tgt.shape[0]
     for e in range(b):
         for i in range(n):
+            moves = advance and next_close[e, i] <= t[e]
+            if not (moves or dirty[e, i]):
+                continue
             p = ptr[e, i]
-            if advance:
+            if moves:
                 while p < width and w_close[e, i, p] <= t[e]:
                     p += 1
-            if p == ptr[e, i] and not dirty[e, i]:
-                continue
             ptr[e, i] = p
+            next_close[e, i] = w_close[e, i, p] if p < width else np.inf
             dirty[e, i] = False
             slot = 0
             end = min(p + LOOKAHEAD, w_count[e, i])
