@@ -100,22 +100,8 @@ class FramesMixin:
         """Update every satellite's pointing DCM now (where it is, or will be once its slew ends), its
         current DCM (following any slew in progress, :func:`sim.attitude.interpolate_attitude`) and its
         wheel speeds (:func:`sim.attitude.wheel_speeds`, with the slew's body rate while it turns)."""
-        settled = self._att_settled
-        kp.frames(self.mode, self._mode_ecef, *self._geo_args(self._geo), settled)
-        frac, trace_m1, length = (np.empty_like(self.slew_dur) for _ in range(3))
-        kp.slew_progress(settled, self._c0, self.t, self.slew_start, self.slew_dur, frac, trace_m1, length)
-        theta = np.arctan2(length, trace_m1)  # numpy's vector loop (sim.kernels)
         kp.attitude_and_wheels(
-            settled,
-            self._c0,
-            frac,
-            theta,
-            length,
-            self._h,
-            self.slew_rate_peak,
-            self._axis,
-            self.sat.inertia,
-            self.sat.wheel_inertia,
-            self._att,
-            self._wheel,
-        )
+            self.mode, self._mode_ecef, *self._geo_args(self._geo), self._c0, self.t, self.slew_start, self.slew_dur,
+            self._h, self.slew_rate_peak, self._axis, self.sat.inertia, self.sat.wheel_inertia, self._att_settled,
+            self._att, self._wheel,
+        )  # fmt: skip

@@ -85,29 +85,16 @@ def start_tasks(env: VectorConstellation, act: np.ndarray) -> TaskStart:
     ``DiscreteFSWAction.set_action`` resets its timed terminal event to now + duration).
     """
     sat, cfg = env.sat, env.config
-    b, n = act.shape
     kind, tgt, cap_open, cap_close, invalid = decode_actions(env, act)
-    vec, mat, plane = (3, b, n), (3, 3, b, n), (b, n)
-    new_mode, new_mode_tgt = np.empty(plane, dtype=np.int64), np.empty(plane, dtype=np.int64)
-    new_ecef, c_new = np.empty(vec), np.empty(mat)
-    trace_m1, length = np.empty(plane), np.empty(plane)
-    axis, h_now, h_new, perp, side = (np.empty(vec) for _ in range(5))
-    c_now = env._att  # computed when time last moved (same t0)
-    r_hat, v_hat, sun, cos_t, sin_t, radius = env._geo_args(env._geo)
-    kt.new_pointing(
-        kind, tgt, env.alive, env.task_active, env.task_kind, env.task_tgt, env.mode_tgt, env.tgt_ecef, r_hat,
-        v_hat, sun, cos_t, sin_t, radius, c_now, env._h, new_mode, new_mode_tgt, new_ecef, c_new, trace_m1, length,
-        axis, h_now, h_new, perp, side,
-    )  # fmt: skip
-    # numpy's vector arctan2 (sim.kernels): the rotation angle and each wheel's turning point
-    theta, turn = np.arctan2(length, trace_m1), np.arctan2(side, perp)
+    plane = act.shape
     slew_energy, slew_wheel_fail = np.empty(plane), np.empty(plane, dtype=np.bool_)
+    r_hat, v_hat, sun, cos_t, sin_t, radius = env._geo_args(env._geo)  # the geometry at t0
     kt.start(
-        env.t, env.alive, kind, tgt, cap_open, cap_close, new_mode, new_mode_tgt, new_ecef, c_now, c_new, theta,
-        turn, axis, h_now, h_new, perp, side, env._sat_f, sat.inertia, sat.hold_torque,
-        float(cfg.event_time_step_s), float(cfg.fixed_action_duration_s), env.storage_bits, r_hat, v_hat, cos_t,
-        sin_t, radius, env._mean_motion, env.task_active, env.task_kind, env.task_tgt, env.task_done_t,
-        env.task_image_t, env.task_close_t, env.mode, env.mode_tgt, env._mode_ecef, env._c0, env.slew_start,
-        env.slew_dur, env.slew_rate_peak, env._axis, env._wheel_ref, slew_energy, slew_wheel_fail,
+        env.t, env.alive, kind, tgt, cap_open, cap_close, env.tgt_ecef, env._h, env._sat_f, sat.inertia,
+        sat.hold_torque, float(cfg.event_time_step_s), float(cfg.fixed_action_duration_s), env.storage_bits, r_hat,
+        v_hat, sun, cos_t, sin_t, radius, env._mean_motion, env.task_active, env.task_kind, env.task_tgt,
+        env.task_done_t, env.task_image_t, env.task_close_t, env.mode, env.mode_tgt, env._mode_ecef, env._att,
+        env._c0, env.slew_start, env.slew_dur, env.slew_rate_peak, env._axis, env._wheel_ref, slew_energy,
+        slew_wheel_fail,
     )  # fmt: skip
     return TaskStart(invalid=invalid, slew_energy_j=slew_energy, slew_wheel_fail=slew_wheel_fail)

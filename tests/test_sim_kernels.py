@@ -87,18 +87,29 @@ def test_frames_are_the_pointing_frames_of_the_modes():
 
 def test_slew_attitude_turns_about_the_eigen_axis_and_the_wheels_hold_c_h_minus_i_omega():
     rng = np.random.default_rng(1)
-    c0, settled = _dcms(rng), _dcms(rng)
+    c0 = _dcms(rng)
+    r = _unit(rng.normal(size=(3, B, N)))
+    v = _unit(cross(r, rng.normal(size=(3, B, N))))
+    sun, ecef, ang = rng.normal(size=(3, B)), rng.normal(size=(3, B, N)), rng.uniform(0, 6.3, B)
+    geometry = (r, v, sun, np.cos(ang), np.sin(ang), np.full(N, 6.9e6))
+    mode = rng.integers(0, 4, (B, N))
     frac = rng.uniform(-0.2, 1.2, (B, N))
     h, axis, inertia = rng.normal(size=(3, B, N)), rng.normal(size=(3, B, N)), rng.uniform(50, 150, (N, 3))
     peak, wheel_inertia = rng.uniform(0, 0.05, (B, N)), rng.uniform(0.1, 0.2, N)
-    t, start, dur = np.zeros(B), -frac * 10.0, np.full((B, N), 10.0)
-    got_frac, trace_m1, length = (np.empty((B, N)) for _ in range(3))
-    kp.slew_progress(settled, c0, t, start, dur, got_frac, trace_m1, length)
-    theta = np.arctan2(length, trace_m1)
-    att, wheel = np.empty((3, 3, B, N)), np.empty((3, B, N))
-    kp.attitude_and_wheels(settled, c0, got_frac, theta, length, h, peak, axis, inertia, wheel_inertia, att, wheel)
+    t, start, dur = np.zeros(B), -frac * 10.0, np.where(rng.uniform(size=(B, N)) < 0.2, 0.0, 10.0)
+    got_frac = np.where(dur > 0, (t[:, None] - start) / np.where(dur > 0, dur, 1.0), 1.0)  # no slew: settled
+    settled, att, wheel = np.empty((3, 3, B, N)), np.empty((3, 3, B, N)), np.empty((3, B, N))
+    kp.attitude_and_wheels(
+        mode, ecef, *geometry, c0, t, start, dur, h, peak, axis, inertia, wheel_inertia, settled, att, wheel
+    )
+    frames = np.empty((3, 3, B, N))
+    kp.frames(mode, ecef, *geometry, frames)
+    assert np.array_equal(settled, frames)  # the pointing of each mode
+    trace_m1, v_axial = np.empty((B, N)), np.empty((3, B, N))
+    kp.rotation_columns(c0.reshape(3, 3, -1), settled.reshape(3, 3, -1), trace_m1.reshape(-1), v_axial.reshape(3, -1))
+    theta = np.arctan2(np.linalg.norm(v_axial, axis=0), trace_m1)
     moving = got_frac < 1.0
-    np.testing.assert_allclose(got_frac, frac, rtol=1e-12)
+    assert (got_frac[dur == 0] == 1.0).all() and (got_frac < 1.0).sum() > B * N // 2  # slews and settled rows
     assert np.array_equal(att[:, :, ~moving], settled[:, :, ~moving])
     assert np.array_equal(att[:, :, got_frac <= 0], c0[:, :, got_frac <= 0])
     # the geodesic: fraction f of the way is f theta from the start and (1 - f) theta from the end

@@ -143,46 +143,46 @@ def frames(mode, ecef, r_hat, v_hat, sun, cos_t, sin_t, radius, out):
 
 
 @njit(cache=True, error_model="numpy")
-def slew_progress(settled, c0, t, slew_start, slew_dur, frac, trace_m1, length):
-    """Slew fraction (B, N) of every satellite and, where it still slews (fraction < 1), tr R - 1 and
-    |v| of the rotation from the slew's start ``c0`` to the pointing now (0 elsewhere)."""
-    b, n = frac.shape
-    for e in range(b):
-        for i in range(n):
-            f = (t[e] - slew_start[e, i]) / slew_dur[e, i] if slew_dur[e, i] > 0 else 1.0
-            frac[e, i] = f
-            tm, vx, vy, vz = 0.0, 0.0, 0.0, 0.0
-            if f < 1.0:
-                tm, vx, vy, vz = relative_rotation(dcm_at(c0, e, i), dcm_at(settled, e, i))
-            trace_m1[e, i] = tm
-            length[e, i] = np.sqrt(vx * vx + vy * vy + vz * vz)
+def attitude_and_wheels(
+    mode, ecef, r_hat, v_hat, sun, cos_t, sin_t, radius, c0, t, slew_start, slew_dur, h, rate_peak, axis, inertia,
+    wheel_inertia, settled, att, wheel,
+):  # fmt: skip
+    """Per satellite at the env times t (B,): the pointing DCM of its ``mode`` (as :func:`frames`) into
+    ``settled``, the attitude (3, 3, B, N) along its slew in progress (the pointing elsewhere) into ``att``,
+    and the wheel speeds (C H - I omega) / J_s [rad/s] (3, B, N) into ``wheel``.
 
-
-@njit(cache=True, error_model="numpy")
-def attitude_and_wheels(settled, c0, frac, theta, length, h, rate_peak, axis, inertia, wheel_inertia, att, wheel):
-    """The attitude (3, 3, B, N) along each slew in progress (the pointing ``settled`` elsewhere) into
-    ``att``, and the wheel speeds (C H - I omega) / J_s [rad/s] (3, B, N) into ``wheel``.
-
-    R(phi) = cos(phi) I + (1 - cos(phi)) a a^T - sin(phi) [a x] (Schaub & Junkins Eq. 3.60) with
-    phi = fraction x theta (``theta``: the rotation from ``c0`` to ``settled``), formed row by row from
-    C_from; ``inertia`` (N, 3) [kg m^2], ``wheel_inertia`` (N,) [kg m^2].
+    The slew fraction is (t - start) / duration (1 without a slew); along the slew the attitude is
+    R(phi) C0 with phi = fraction x theta, theta = atan2(|v|, tr R - 1) of the rotation from the slew's
+    start ``c0`` to the pointing now, R(phi) = cos(phi) I + (1 - cos(phi)) a a^T - sin(phi) [a x]
+    (Schaub & Junkins Eq. 3.60), formed row by row from C0; the body rate while it turns is the slew's
+    peak rate about its ``axis``; ``inertia`` (N, 3) [kg m^2], ``wheel_inertia`` (N,) [kg m^2].
     """
-    b, n = frac.shape
+    b, n = mode.shape
     for e in range(b):
+        s = (sun[0, e], sun[1, e], sun[2, e])
         for i in range(n):
-            f = frac[e, i]
+            cs = mode_frame(
+                mode[e, i], vec_at(r_hat, e, i), vec_at(v_hat, e, i), s, vec_at(ecef, e, i), cos_t[e], sin_t[e],
+                radius[i],
+            )  # fmt: skip
+            put_dcm(settled, e, i, cs)
+            f = (t[e] - slew_start[e, i]) / slew_dur[e, i] if slew_dur[e, i] > 0 else 1.0
             moving = f < 1.0
-            if moving and theta[e, i] >= 1e-9:
+            m = cs
+            if moving:
                 c = dcm_at(c0, e, i)
-                _, vx, vy, vz = relative_rotation(c, dcm_at(settled, e, i))
-                m = np.maximum(length[e, i], 1e-300)
-                put_dcm(att, e, i, partial_rotation(c, vx / m, vy / m, vz / m, f, theta[e, i]))
-            else:
-                put_dcm(att, e, i, dcm_at(c0 if moving else settled, e, i))
+                m = c
+                trace_m1, vx, vy, vz = relative_rotation(c, cs)
+                length = np.sqrt(vx * vx + vy * vy + vz * vz)
+                theta = np.arctan2(length, trace_m1)
+                if theta >= 1e-9:
+                    ln = np.maximum(length, 1e-300)
+                    m = partial_rotation(c, vx / ln, vy / ln, vz / ln, f, theta)
+            put_dcm(att, e, i, m)
             h0, h1, h2 = h[0, e, i], h[1, e, i], h[2, e, i]
             for row in range(3):
                 rate = rate_peak[e, i] * axis[row, e, i] if moving else 0.0
-                w = att[row, 0, e, i] * h0 + att[row, 1, e, i] * h1 + att[row, 2, e, i] * h2
+                w = m[3 * row] * h0 + m[3 * row + 1] * h1 + m[3 * row + 2] * h2
                 wheel[row, e, i] = (w - inertia[i, row] * rate) / wheel_inertia[i]
 
 

@@ -1,9 +1,9 @@
 """Task-start kernels: the loops behind :func:`sim.tasking.start_tasks` (see there for the model).
 
-Two passes with numpy's ``arctan2`` between them (:mod:`sim.kernels`): :func:`new_pointing` forms each
-new task's pointing frame, the rotation to it and the stored momentum in both frames;
-:func:`start` times the slew (bang-coast-bang or momentum-limited), prices its wheel energy, sets the
-completion times and writes the task, mode and slew state of the satellites that start a task.
+:func:`decode` reads each action as a task; :func:`start` then, in one pass per satellite that starts a
+task, forms its pointing frame, the rotation to it and the stored momentum in both frames, times the slew
+(bang-coast-bang or momentum-limited), prices its wheel energy, sets the completion times and writes the
+task, mode and slew state.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 from sim.constants import OMEGA_EARTH_RAD_S, R_EARTH_M
-from sim.kernels.pointing import HILL, SUN, TARGET, dcm_at, mode_frame, put_dcm, relative_rotation, vec_at
+from sim.kernels.pointing import HILL, SUN, TARGET, dcm_at, mode_frame, relative_rotation, vec_at
 from sim.kernels.slew import (
     duty_shift,
     excursion,
@@ -54,55 +54,6 @@ def decode(act, k, task_of_action, up_tgt, up_open, up_close, kind, tgt, cap_ope
 
 
 @njit(cache=True, error_model="numpy")
-def new_pointing(
-    kind, tgt, alive, task_active, task_kind, task_tgt, mode_tgt, tgt_ecef, r_hat, v_hat, sun,
-    cos_t, sin_t, radius, c_now, h, out_mode, out_mode_tgt, out_ecef, c_new, trace_m1, length, axis, h_now,
-    h_new, perp, side,
-):  # fmt: skip
-    """Per satellite: the pointing mode of its task ``kind`` (capture: the target, downlink: the Hill
-    frame, else the Sun), its target's ECEF vector (``tgt_ecef`` (B, T, 3): one record per target), the
-    DCM ``c_new``, and of the rotation from ``c_now``: tr R - 1, |v| and the unit axis; the momentum ``h``
-    in both body frames and, for the momentum-limited slew time, its parts perpendicular to (``perp``) and
-    across (``side`` = -axis x h) the axis. Only satellites that start a task (live, not continuing
-    theirs) are computed; the others get zero rotation and momentum parts."""
-    b, n = kind.shape
-    for e in range(b):
-        s_e = (sun[0, e], sun[1, e], sun[2, e])
-        for i in range(n):
-            k = kind[e, i]
-            if not alive[e, i] or (task_active[e, i] and k == task_kind[e, i] and tgt[e, i] == task_tgt[e, i]):
-                trace_m1[e, i], length[e, i] = 0.0, 0.0
-                for r in range(3):
-                    perp[r, e, i], side[r, e, i] = 0.0, 0.0
-                continue
-            m = TARGET if k == CAPTURE else (HILL if k == DOWNLINK else SUN)
-            mt = tgt[e, i] if k == CAPTURE else mode_tgt[e, i]
-            out_mode[e, i], out_mode_tgt[e, i] = m, mt
-            row = max(mt, 0)
-            ecef = (tgt_ecef[e, row, 0], tgt_ecef[e, row, 1], tgt_ecef[e, row, 2])
-            out_ecef[0, e, i], out_ecef[1, e, i], out_ecef[2, e, i] = ecef
-            cn = mode_frame(m, vec_at(r_hat, e, i), vec_at(v_hat, e, i), s_e, ecef, cos_t[e], sin_t[e], radius[i])
-            put_dcm(c_new, e, i, cn)
-            cw = dcm_at(c_now, e, i)
-            tm, vx, vy, vz = relative_rotation(cw, cn)
-            ln = np.sqrt(vx * vx + vy * vy + vz * vz)
-            trace_m1[e, i], length[e, i] = tm, ln
-            s = np.maximum(ln, 1e-300)
-            a0, a1, a2 = vx / s, vy / s, vz / s
-            axis[0, e, i], axis[1, e, i], axis[2, e, i] = a0, a1, a2
-            g0, g1, g2 = h[0, e, i], h[1, e, i], h[2, e, i]
-            for r in range(3):
-                h_now[r, e, i] = cw[3 * r] * g0 + cw[3 * r + 1] * g1 + cw[3 * r + 2] * g2
-                h_new[r, e, i] = cn[3 * r] * g0 + cn[3 * r + 1] * g1 + cn[3 * r + 2] * g2
-            q0, q1, q2 = h_now[0, e, i], h_now[1, e, i], h_now[2, e, i]
-            d = a0 * q0 + a1 * q1 + a2 * q2
-            perp[0, e, i], perp[1, e, i], perp[2, e, i] = q0 - d * a0, q1 - d * a1, q2 - d * a2
-            side[0, e, i] = -(a1 * q2 - a2 * q1)
-            side[1, e, i] = -(a2 * q0 - a0 * q2)
-            side[2, e, i] = -(a0 * q1 - a1 * q0)
-
-
-@njit(cache=True, error_model="numpy")
 def on_tick(t, q):
     """Event time rounded up to the simulator tick ``q`` [s] (0: continuous)
     (:meth:`sim.core.VectorConstellation._on_tick`)."""
@@ -113,20 +64,26 @@ def on_tick(t, q):
 
 @njit(cache=True, error_model="numpy")
 def start(
-    t0, alive, kind, tgt, cap_open, cap_close, new_mode, new_mode_tgt, new_ecef, c_now, c_new, theta_raw, turn,
-    axis, h_now, h_new, perp, side, sat_f, inertia, hold_torque, q, fixed_s, storage_bits, r_hat, v_hat, cos_t,
-    sin_t, radius, mean_motion,
+    t0, alive, kind, tgt, cap_open, cap_close, tgt_ecef, h, sat_f, inertia, hold_torque, q, fixed_s, storage_bits,
+    r_hat, v_hat, sun, cos_t, sin_t, radius, mean_motion,
     task_active, task_kind, task_tgt, task_done_t, task_image_t, task_close_t, mode, mode_tgt, mode_ecef,
-    c0, slew_start, slew_dur, slew_rate_peak, slew_axis, wheel_ref, slew_energy, slew_wheel_fail,
+    att, c0, slew_start, slew_dur, slew_rate_peak, slew_axis, wheel_ref, slew_energy, slew_wheel_fail,
 ):  # fmt: skip
-    """Start the new tasks at the env times t0 (B,): slews, their wheel energy and limit check, completion
-    times, and the task, mode and slew state (written in place). ``theta_raw``: the rotation angle from
-    ``c_now`` to ``c_new``; ``turn``: atan2(side, perp) per wheel; ``sat_f`` (16, N): per-satellite
-    constants in the order of :data:`sim.satellites.SAT_FIELDS`; ``inertia``, ``hold_torque`` (N, 3); the
-    geometry at t0 as :func:`new_pointing` takes it and ``mean_motion`` (N,) [rad/s] for the saturated
-    slews' target track (:mod:`sim.kernels.steering`)."""
+    """Start the new tasks at the env times t0 (B,), one pass per satellite: the pointing mode of its task
+    ``kind`` (capture: the target, downlink: the Hill frame, else the Sun), its target's ECEF vector
+    (``tgt_ecef`` (B, T, 3): one record per target) and pointing DCM; the eigen-axis rotation from the
+    attitude now ``att`` to it (angle atan2(|v|, tr R - 1), unit axis) and the momentum ``h`` in both
+    body frames with, for the momentum-limited slew time, its parts perpendicular to and across
+    (-axis x h) the axis and each wheel's turning point atan2(side, perp); then the slew (bang-coast-bang
+    or momentum-limited), its wheel energy and limit check, the completion times, and the task, mode and
+    slew state (written in place). Satellites that continue their task (live, same task) or are dead
+    form no pointing. ``sat_f`` (16, N): per-satellite constants in the order of
+    :data:`sim.satellites.SAT_FIELDS`; ``inertia``, ``hold_torque`` (N, 3); the geometry at t0: r_hat,
+    v_hat (3, B, N), sun (3, B), cos and sin of the Earth rotation angle (B,), radius (N,) [m] and
+    ``mean_motion`` (N,) [rad/s] for the saturated slews' target track (:mod:`sim.kernels.steering`)."""
     b, n = kind.shape
     for e in range(b):
+        s_e = (sun[0, e], sun[1, e], sun[2, e])
         for i in range(n):
             rate, accel, torque_max, settle, tolerance = sat_f[0, i], sat_f[1, i], sat_f[2, i], sat_f[3, i], sat_f[4, i]
             jw, w_limit, e2m, m2e = sat_f[5, i], sat_f[6, i], sat_f[7, i], sat_f[8, i]
@@ -136,37 +93,70 @@ def start(
             is_capture = k == CAPTURE
             same = task_active[e, i] and k == task_kind[e, i] and tgt[e, i] == task_tgt[e, i]
             new = alive[e, i] and not same
-            repoint = new and (
-                new_mode[e, i] != mode[e, i] or new_mode_tgt[e, i] != mode_tgt[e, i] or theta_raw[e, i] > 1e-9
+            fixed_done = t0[e] + fixed_s
+            if not new:
+                slew_energy[e, i], slew_wheel_fail[e, i] = 0.0, False
+                if alive[e, i] and not is_capture:  # re-selected fixed-duration action: restarts (BSK-RL)
+                    task_done_t[e, i] = fixed_done
+                continue
+            # the new task's pointing and the rotation to it from the attitude now
+            new_mode = TARGET if is_capture else (HILL if k == DOWNLINK else SUN)
+            new_mode_tgt = tgt[e, i] if is_capture else mode_tgt[e, i]
+            row = max(new_mode_tgt, 0)
+            ecef = (tgt_ecef[e, row, 0], tgt_ecef[e, row, 1], tgt_ecef[e, row, 2])
+            cn = mode_frame(
+                new_mode, vec_at(r_hat, e, i), vec_at(v_hat, e, i), s_e, ecef, cos_t[e], sin_t[e], radius[i]
             )
-            theta = theta_raw[e, i] if repoint else 0.0
+            cw = dcm_at(att, e, i)
+            trace_m1, vx, vy, vz = relative_rotation(cw, cn)
+            length = np.sqrt(vx * vx + vy * vy + vz * vz)
+            theta_raw = np.arctan2(length, trace_m1)
+            m = np.maximum(length, 1e-300)
+            a0, a1, a2 = vx / m, vy / m, vz / m
+            g0, g1, g2 = h[0, e, i], h[1, e, i], h[2, e, i]
+            hn0, hn1, hn2 = (
+                cw[0] * g0 + cw[1] * g1 + cw[2] * g2,
+                cw[3] * g0 + cw[4] * g1 + cw[5] * g2,
+                cw[6] * g0 + cw[7] * g1 + cw[8] * g2,
+            )
+            hw0, hw1, hw2 = (
+                cn[0] * g0 + cn[1] * g1 + cn[2] * g2,
+                cn[3] * g0 + cn[4] * g1 + cn[5] * g2,
+                cn[6] * g0 + cn[7] * g1 + cn[8] * g2,
+            )
+            d = a0 * hn0 + a1 * hn1 + a2 * hn2
+            p0, p1, p2 = hn0 - d * a0, hn1 - d * a1, hn2 - d * a2
+            s0, s1, s2 = -(a1 * hn2 - a2 * hn1), -(a2 * hn0 - a0 * hn2), -(a0 * hn1 - a1 * hn0)
+            axis = (a0, a1, a2)
+            h_now, h_new = (hn0, hn1, hn2), (hw0, hw1, hw2)
+            perp, side = (p0, p1, p2), (s0, s1, s2)
+            repoint = new_mode != mode[e, i] or new_mode_tgt != mode_tgt[e, i] or theta_raw > 1e-9
+            theta = theta_raw if repoint else 0.0
             transfer = 0.0  # no slew: the excursions are 0
             rest_s, rest_peak = slew_time(theta, rate, accel), peak_rate(theta, rate, accel)
             if repoint:
                 variation = 0.0
                 cos_theta, sin_theta = np.cos(theta), np.sin(theta)
                 for r in range(3):
-                    v = excursion(perp[r, e, i], side[r, e, i], theta, cos_theta, sin_theta, turn[r, e, i])
+                    turn = np.arctan2(side[r], perp[r])
+                    v = excursion(perp[r], side[r], theta, cos_theta, sin_theta, turn)
                     variation = np.maximum(variation, v)
                 transfer = variation / torque_max
                 if transfer > rest_s and theta > tolerance:  # momentum-bound: the saturated steering loop
                     # BSK-RL steers the boresight alone (locationPointing) except in the Hill frame (hillPoint)
-                    turn_angle, e0, e1, e2 = theta, axis[0, e, i], axis[1, e, i], axis[2, e, i]
-                    pointing = new_mode[e, i] != HILL
+                    turn_angle, e0, e1, e2 = theta, a0, a1, a2
+                    pointing = new_mode != HILL
                     track = NO_TRACK
                     if pointing:
-                        cw = dcm_at(c_now, e, i)
-                        turn_angle, e0, e1, e2 = boresight_turn(cw, dcm_at(c_new, e, i))
-                        if new_mode[e, i] == TARGET:
-                            ecef = (new_ecef[0, e, i], new_ecef[1, e, i], new_ecef[2, e, i])
+                        turn_angle, e0, e1, e2 = boresight_turn(cw, cn)
+                        if new_mode == TARGET:
                             track = target_track(
                                 cw, vec_at(r_hat, e, i), vec_at(v_hat, e, i), ecef, cos_t[e], sin_t[e], radius[i],
                                 mean_motion[i], R_EARTH_M, OMEGA_EARTH_RAD_S,
                             )  # fmt: skip
                     ready = ready_time(
-                        pointing, turn_angle, e0, e1, e2, h_now[0, e, i], h_now[1, e, i], h_now[2, e, i], inertia[i, 0],
-                        inertia[i, 1], inertia[i, 2], jw, torque_max, k1, k3, rate, servo_p, servo_ki, step_s,
-                        tolerance, SLEW_HORIZON_S, track,
+                        pointing, turn_angle, e0, e1, e2, hn0, hn1, hn2, inertia[i, 0], inertia[i, 1], inertia[i, 2],
+                        jw, torque_max, k1, k3, rate, servo_p, servo_ki, step_s, tolerance, SLEW_HORIZON_S, track,
                     )  # fmt: skip
                     transfer = ready * theta / (theta - tolerance)  # the loop's time, stretched to theta
             slew_s = np.maximum(rest_s, transfer)
@@ -177,41 +167,37 @@ def start(
                 w_max = 0.0
                 energy = 0.0
                 for r in range(3):
-                    h_rate = inertia[i, r] * (peak * axis[r, e, i])
-                    k0, k3 = h_now[r, e, i] / jw, h_new[r, e, i] / jw
-                    k1, k2 = (h_now[r, e, i] - h_rate) / jw, (h_new[r, e, i] - h_rate) / jw
-                    w_max = np.maximum(w_max, np.maximum(np.abs(k1), np.abs(k2)))
-                    ke0, ke3 = kinetic(k0, jw), kinetic(k3, jw)
+                    h_rate = inertia[i, r] * (peak * axis[r])
+                    w0, w3 = h_now[r] / jw, h_new[r] / jw
+                    w1, w2 = (h_now[r] - h_rate) / jw, (h_new[r] - h_rate) / jw
+                    w_max = np.maximum(w_max, np.maximum(np.abs(w1), np.abs(w2)))
+                    ke0, ke3 = kinetic(w0, jw), kinetic(w3, jw)
                     if hold_torque[i, r] > 0.0:  # the wheel holds in the controller's limit cycle: the duty shift
                         per_wheel = duty_shift(ke0, ke3, e2m, m2e)
                     else:
-                        ke1, ke2 = kinetic(k1, jw), kinetic(k2, jw)
+                        ke1, ke2 = kinetic(w1, jw), kinetic(w2, jw)
                         per_wheel = stretch_energy(ke0, ke1, e2m, m2e, 0.0) + stretch_energy(ke1, ke2, e2m, m2e, 0.0)
                         per_wheel = per_wheel + stretch_energy(ke2, ke3, e2m, m2e, 0.0)
                     energy = per_wheel if r == 0 else energy + per_wheel
-                    wheel_ref[r, e, i] = k3
+                    wheel_ref[r, e, i] = w3
                 slew_energy[e, i], slew_wheel_fail[e, i] = energy, w_max >= w_limit
                 for r in range(3):
-                    slew_axis[r, e, i] = axis[r, e, i]
+                    slew_axis[r, e, i] = axis[r]
                     for c in range(3):
-                        c0[r, c, e, i] = c_now[r, c, e, i]
+                        c0[r, c, e, i] = cw[3 * r + c]
                 slew_start[e, i], slew_dur[e, i], slew_rate_peak[e, i] = t0[e], dur, peak
-            fixed_done = t0[e] + fixed_s
-            if new:
-                mode[e, i], mode_tgt[e, i] = new_mode[e, i], new_mode_tgt[e, i]
-                for r in range(3):
-                    mode_ecef[r, e, i] = new_ecef[r, e, i]
-                if is_capture:
-                    ready = t0[e] + image_ready(theta, tolerance, rate, accel, transfer, rest_peak, rest_s)
-                    fire_t = on_tick(np.maximum(np.maximum(ready, t0[e] + q), cap_open[e, i]), q)
-                    no_room = storage_bits[e, i] + image_bits > capacity
-                    fires = fire_t <= cap_close[e, i] and not no_room
-                    image_t = fire_t + IMAGE_STORE_TICKS * q if fires else np.inf
-                    task_done_t[e, i] = image_t if fires else on_tick(cap_close[e, i], q)
-                    task_image_t[e, i], task_close_t[e, i] = image_t, cap_close[e, i]
-                else:
-                    task_done_t[e, i], task_image_t[e, i], task_close_t[e, i] = fixed_done, np.inf, np.inf
-                task_kind[e, i], task_tgt[e, i] = k, tgt[e, i]
-                task_active[e, i] = True
-            elif alive[e, i] and not is_capture:  # re-selected fixed-duration action: restarts (BSK-RL)
-                task_done_t[e, i] = fixed_done
+            mode[e, i], mode_tgt[e, i] = new_mode, new_mode_tgt
+            for r in range(3):
+                mode_ecef[r, e, i] = ecef[r]
+            if is_capture:
+                ready = t0[e] + image_ready(theta, tolerance, rate, accel, transfer, rest_peak, rest_s)
+                fire_t = on_tick(np.maximum(np.maximum(ready, t0[e] + q), cap_open[e, i]), q)
+                no_room = storage_bits[e, i] + image_bits > capacity
+                fires = fire_t <= cap_close[e, i] and not no_room
+                image_t = fire_t + IMAGE_STORE_TICKS * q if fires else np.inf
+                task_done_t[e, i] = image_t if fires else on_tick(cap_close[e, i], q)
+                task_image_t[e, i], task_close_t[e, i] = image_t, cap_close[e, i]
+            else:
+                task_done_t[e, i], task_image_t[e, i], task_close_t[e, i] = fixed_done, np.inf, np.inf
+            task_kind[e, i], task_tgt[e, i] = k, tgt[e, i]
+            task_active[e, i] = True
