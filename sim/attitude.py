@@ -114,10 +114,8 @@ def momentum_transfer_time_s(
     par = dot(axis, h_from) * axis
     perp = h_from - par
     side = -cross(axis, h_from)
-    # each component's excursion (sim.kernels.slew.excursion) at its turning point atan2(side, perp),
-    # numpy's arctan2 (sim.kernels)
-    turn = np.arctan2(side, perp)
-    variation = slew.excursion_ufunc(perp, side, theta, np.cos(theta), np.sin(theta), turn)
+    # each component's excursion, through its turning point where one lies inside (sim.kernels.slew.excursion)
+    variation = slew.excursion_ufunc(perp, side, theta, np.cos(theta), np.sin(theta))
     return variation.max(0) / np.asarray(torque_limit)
 
 

@@ -114,7 +114,8 @@ def test_momentum_transfer_time_matches_the_every_turning_point_form():
     theta[:4] = 0.0
     theta[4:8] = np.pi
     fast = momentum_transfer_time_s(h, axis, theta, 0.2)
-    assert np.array_equal(fast, momentum_transfer_time_reference_s(h, axis, theta, 0.2))
+    # the turning point's value is +-|(q, r)| in closed form, the reference's is cos/sin at atan2(r, q)
+    np.testing.assert_allclose(fast, momentum_transfer_time_reference_s(h, axis, theta, 0.2), rtol=1e-13, atol=1e-13)
     assert (fast > 0).mean() > 0.5
 
 

@@ -174,13 +174,9 @@ def test_momentum_excursion_is_the_total_variation_of_each_wheel_component():
     h, axis = rng.normal(size=(3, 200)) * 20, _unit(rng.normal(size=(3, 200)))
     theta = rng.uniform(0, np.pi, 200)
     perp, side = h - (axis[0] * h[0] + axis[1] * h[1] + axis[2] * h[2]) * axis, -cross(axis, h)
-    turn = np.arctan2(side, perp)
     got = np.array(
         [
-            max(
-                slew.excursion(perp[r, k], side[r, k], theta[k], np.cos(theta[k]), np.sin(theta[k]), turn[r, k])
-                for r in range(3)
-            )
+            max(slew.excursion(perp[r, k], side[r, k], theta[k], np.cos(theta[k]), np.sin(theta[k])) for r in range(3))
             for k in range(200)
         ]
     )

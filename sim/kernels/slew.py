@@ -61,22 +61,22 @@ def image_ready(theta, tolerance, max_rate, max_accel, transfer, peak, total):
 
 
 @njit(cache=True, error_model="numpy")
-def excursion(perp, side, theta, cos_theta, sin_theta, turn):
+def excursion(perp, side, theta, cos_theta, sin_theta):
     """Total variation of one body component q cos(phi) + r sin(phi) (q = ``perp``, r = ``side``) over
-    phi in [0, theta] (and its cosine and sine), given its turning point ``turn`` = atan2(r, q)
-    (:func:`sim.attitude.momentum_transfer_time_s`)."""
-    two_pi = 2.0 * np.pi
+    phi in [0, theta], 0 <= theta <= pi (with its cosine and sine) (:func:`sim.attitude.momentum_transfer_time_s`).
+
+    The component is A cos(phi - phi*) with A = |(q, r)| and phi* = atan2(r, q): its turning points are
+    phi* (value +A) and phi* + pi (value -A), and one lies inside (0, theta) where its direction (q, r)
+    or (-q, -r) is: sine > 0 (inside (0, pi)) and cosine > cos(theta) (before theta). So no angle and no
+    trigonometric function is evaluated."""
     end = cos_theta * perp + sin_theta * side
-    variation = np.abs(end - perp)
-    peak = turn + two_pi if turn < 0.0 else turn + 0.0
-    opposite = peak + np.pi
-    if opposite >= two_pi:
-        opposite = opposite - two_pi
-    for phi in (peak, opposite):
-        if phi > 0.0 and phi < theta:
-            mid = np.cos(phi) * perp + np.sin(phi) * side
-            variation = np.abs(mid - perp) + np.abs(end - mid)
-    return variation
+    amplitude = np.sqrt(perp * perp + side * side)
+    bound = amplitude * cos_theta
+    if side > 0.0 and perp > bound:
+        return np.abs(amplitude - perp) + np.abs(end - amplitude)
+    if side < 0.0 and -perp > bound:
+        return np.abs(-amplitude - perp) + np.abs(end + amplitude)
+    return np.abs(end - perp)
 
 
 @njit(cache=True, error_model="numpy")
@@ -154,10 +154,10 @@ def image_ready_ufunc(theta, tolerance, max_rate, max_accel, transfer, peak, tot
     return image_ready(theta, tolerance, max_rate, max_accel, transfer, peak, total)
 
 
-@vectorize(_F6, cache=True)
-def excursion_ufunc(perp, side, theta, cos_theta, sin_theta, turn):
+@vectorize(_F5, cache=True)
+def excursion_ufunc(perp, side, theta, cos_theta, sin_theta):
     """:func:`excursion` elementwise (:func:`sim.attitude.momentum_transfer_time_s`)."""
-    return excursion(perp, side, theta, cos_theta, sin_theta, turn)
+    return excursion(perp, side, theta, cos_theta, sin_theta)
 
 
 @vectorize(["float64(float64, float64)"], cache=True)

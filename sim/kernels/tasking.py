@@ -74,7 +74,7 @@ def start(
     (``tgt_ecef`` (B, T, 3): one record per target) and pointing DCM; the eigen-axis rotation from the
     attitude now ``att`` to it (angle atan2(|v|, tr R - 1), unit axis) and the momentum ``h`` in both
     body frames with, for the momentum-limited slew time, its parts perpendicular to and across
-    (-axis x h) the axis and each wheel's turning point atan2(side, perp); then the slew (bang-coast-bang
+    (-axis x h) the axis; then the slew (bang-coast-bang
     or momentum-limited), its wheel energy and limit check, the completion times, and the task, mode and
     slew state (written in place). Satellites that continue their task (live, same task) or are dead
     form no pointing. ``sat_f`` (16, N): per-satellite constants in the order of
@@ -138,8 +138,7 @@ def start(
                 variation = 0.0
                 cos_theta, sin_theta = np.cos(theta), np.sin(theta)
                 for r in range(3):
-                    turn = np.arctan2(side[r], perp[r])
-                    v = excursion(perp[r], side[r], theta, cos_theta, sin_theta, turn)
+                    v = excursion(perp[r], side[r], theta, cos_theta, sin_theta)
                     variation = np.maximum(variation, v)
                 transfer = variation / torque_max
                 if transfer > rest_s and theta > tolerance:  # momentum-bound: the saturated steering loop
