@@ -51,7 +51,7 @@ def rotation_angle_axis(c_from: np.ndarray, c_to: np.ndarray) -> tuple[np.ndarra
     Junkins Eq. 3.33): accurate near 0, where acos((tr R - 1) / 2) has ~1e-8 rad of rounding noise
     (which would make a satellite already on its pointing "slew" by noise).
     Trace and axial vector (R23 - R32, R31 - R13, R12 - R21) of R = C2 C1^T from
-    :func:`sim.kernels.pointing.relative_rotation` per column; numpy's arctan2 (:mod:`sim.kernels`).
+    :func:`sim.kernels.pointing.relative_rotation` per column; the kernels' atan2 (:func:`sim.kernels.pointing.atan2`).
     """
     batch = np.broadcast_shapes(np.shape(c_from)[2:], np.shape(c_to)[2:])
     trace_m1, v = np.empty(batch), np.empty((3, *batch))
@@ -59,7 +59,7 @@ def rotation_angle_axis(c_from: np.ndarray, c_to: np.ndarray) -> tuple[np.ndarra
         _flat(c_from, (3, 3), batch), _flat(c_to, (3, 3), batch), trace_m1.reshape(-1), v.reshape(3, -1)
     )
     length = norm(v)
-    return np.arctan2(length, trace_m1), v / np.maximum(length, 1e-300)
+    return kp.atan2(length, trace_m1), v / np.maximum(length, 1e-300)
 
 
 def _flat(a: np.ndarray, components: tuple[int, ...], batch: tuple[int, ...]) -> np.ndarray:

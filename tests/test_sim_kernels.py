@@ -107,7 +107,7 @@ def test_slew_attitude_turns_about_the_eigen_axis_and_the_wheels_hold_c_h_minus_
     assert np.array_equal(settled, frames)  # the pointing of each mode
     trace_m1, v_axial = np.empty((B, N)), np.empty((3, B, N))
     kp.rotation_columns(c0.reshape(3, 3, -1), settled.reshape(3, 3, -1), trace_m1.reshape(-1), v_axial.reshape(3, -1))
-    theta = np.arctan2(np.linalg.norm(v_axial, axis=0), trace_m1)
+    theta = kp.atan2(np.linalg.norm(v_axial, axis=0), trace_m1)
     moving = got_frac < 1.0
     assert (got_frac[dur == 0] == 1.0).all() and (got_frac < 1.0).sum() > B * N // 2  # slews and settled rows
     assert np.array_equal(att[:, :, ~moving], settled[:, :, ~moving])

@@ -4,9 +4,10 @@ The batched state is component-first (:mod:`sim.vec3`); a kernel walks it once p
 instead of the dozens of numpy calls, each with its own (B, N) temporary, that the same physics takes
 as array expressions. Each kernel evaluates the expressions of the model it implements in the same
 order as their array form, with IEEE arithmetic (no ``fastmath``) and one core (no ``parallel``), so
-the trajectories are those of the array code bit for bit. The one exception to "everything inside":
-``arctan2`` comes from numpy's vector loop between two kernels (numba's libm ``atan2`` differs from
-numpy's SIMD one in the last bit for a few per cent of arguments; ``sin``, ``cos`` and ``sqrt`` agree).
+the trajectories are those of the array code bit for bit. Transcendentals are libm's inside the kernels
+(``atan2`` included: numpy's vector loop differs from it in the last bit for a few per cent of arguments on
+machines with AVX-512 and not elsewhere, so a trajectory that took numpy's between two kernels depended on
+the machine); the array forms take the same ``atan2`` (:func:`sim.kernels.pointing.atan2`).
 The access-window kernel (:mod:`sim.kernels.access`) and the Sun kernel (:mod:`sim.kernels.ephemeris`)
 replaced array code outright rather than mirroring it: their ``arctan`` is libm's, not numpy's SIMD loop,
 and formation members share one set of crossing seeds, so window edges moved by up to ~1e-10 s against

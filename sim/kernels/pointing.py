@@ -9,11 +9,18 @@ axis i in inertial components; vectors (3, B, N).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, vectorize
 
 from sim.constants import R_EARTH_M
 
 NADIR, TARGET, SUN, HILL = 0, 1, 2, 3  # the pointing modes (sim.attitude re-exports them, documented)
+
+
+@vectorize(["float64(float64, float64)"], cache=True)
+def atan2(y, x):
+    """atan2(y, x) [rad] elementwise as the kernels evaluate it (libm's, whatever numpy's vector loop of the
+    machine is): the array forms of :mod:`sim.attitude` use it, so they agree with the kernels bit for bit."""
+    return np.arctan2(y, x)
 
 
 @njit(cache=True, error_model="numpy")
