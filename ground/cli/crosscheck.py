@@ -190,6 +190,33 @@ def transfer_command(
     console.print("wrote " + ", ".join(str(p) for p in paths))
 
 
+@crosscheck_app.command("replay")
+@_friendly
+def replay_command(
+    scenario: str = typer.Option("cluster-random", "--scenario", help="preset name"),
+    bundle: Path = typer.Option(..., "--bundle", help="policy bundle directory (eomarl export)"),
+    episodes: int = typer.Option(1, min=1, help="episodes (seeds seed, seed + 1, ...)"),
+    seed: int = typer.Option(0, help="first episode seed"),
+    out: Path = typer.Option(Path("results/crosscheck/replay"), help="output folder (replay.json|md|png)"),
+) -> None:
+    """A bundle's episodes in our simulator, replayed action for action in BSK-RL: battery per satellite."""
+    _check_common(seed=seed, out=out, episodes=episodes)
+    input_dir(bundle, "--bundle")
+    _require_bsk()
+    from ground.crosscheck.replay import plot_replay, replay_markdown, run_replay
+    from ground.io import write_bytes_atomic, write_json_atomic
+
+    results = []
+    for e in range(episodes):
+        console.print(f"[bold]{scenario}[/] seed {seed + e}: our episode, then its actions in BSK-RL ...")
+        results.append(run_replay(scenario, bundle, seed=seed + e))
+    write_json_atomic(out / "replay.json", {"meta": _meta(), "episodes": results})
+    md = replay_markdown(results)
+    write_bytes_atomic(out / "replay.md", md.encode())
+    plot_replay(results, out / "replay.png")
+    console.print(escape(md))
+
+
 @crosscheck_app.command("trace")
 @_friendly
 def trace_command(

@@ -1,0 +1,226 @@
+"""A policy's episode in our simulator, replayed decision for decision in BSK-RL: where the resources part.
+
+The transfer table plays a policy closed-loop in each simulator, so once one capture differs the two
+episodes part, and a failure in one and not the other says little about the physics. Here the policy
+plays our episode, and the actions it chose there are sent, step by step, to BSK-RL reset into the
+same episode (targets, orbits, initial resources; :mod:`ground.crosscheck.bsk_env`). A capture is sent
+as the slot that lists the same target in BSK-RL's next-K list (the two lists can differ in order near
+a window's edge); a capture whose target BSK-RL does not list is sent as charging and counted. Each
+simulator's battery [Wh], stored data [Mbit] and wheel speeds [rpm] of every satellite are recorded at
+every step end and compared on a 10 s grid, with each satellite's lowest charge and first failure.
+
+The replay stays aligned while the two simulators' step ends stay close: the summary gives the first
+step whose end time differs by more than :data:`ALIGN_S` (past it, the same step index is a
+different moment in each simulator and the comparison is only indicative).
+
+Needs ``bsk`` and ``bsk-rl``; ``eomarl crosscheck replay`` runs it.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ground.crosscheck import compare
+
+RPM = 2.0 * math.pi / 60.0
+ALIGN_S = 5.0
+"""Step ends further apart than this [s] end the aligned part of a replay."""
+WH = 3600.0
+
+
+def _ours(cfg, seed: int, bundle: Path) -> dict:
+    """Our episode under the bundle's policy: per step end time, the actions, the captures' target ids
+    and every satellite's battery [J], storage [bit], wheel speeds [rad/s]; failure times."""
+    from ground.crosscheck.transfer import make_factory
+    from sim.core import VectorConstellation
+
+    env = VectorConstellation(cfg, num_envs=1, seed=seed, autoreset=False)
+    policy = make_factory("bundle", seed=seed, bundle=bundle)(env)
+    rec: dict[str, list] = {"t": [0.0], "battery": [env.battery_j[0].copy()], "storage": [env.storage_bits[0].copy()]}
+    rec["wheels"] = [env.wheel_speed[0].copy()]
+    actions, targets = [], []
+    failed_at = np.full(env.n, np.nan)
+    k = env.k
+    while True:
+        obs, mask = env._observe_and_mask()
+        act = np.asarray(policy(obs[0], mask[0]), dtype=np.int64).reshape(env.n)
+        targets.append([int(env.up_tgt[0, i, a]) if a < k else -1 for i, a in enumerate(act)])
+        actions.append(act.tolist())
+        _, _, term, trunc, info = env.step(act[None])
+        rec["t"].append(float(env.t[0]))
+        rec["battery"].append(env.battery_j[0].copy())
+        rec["storage"].append(env.storage_bits[0].copy())
+        rec["wheels"].append(env.wheel_speed[0].copy())
+        failed_at = np.where(np.isnan(failed_at) & info["sat_failed"][0], env.t[0], failed_at)
+        if term[0] or trunc[0]:
+            break
+    out = {key: np.array(v, dtype=np.float64) for key, v in rec.items()}
+    return {**out, "actions": actions, "targets": targets, "failed_at": failed_at, "env": env}
+
+
+def slot_of(target: int, listed: np.ndarray) -> int:
+    """The slot of ``target`` in a next-K list of target ids (-1 where it is not listed)."""
+    hits = np.nonzero(np.asarray(listed) == target)[0]
+    return int(hits[0]) if target >= 0 and hits.size else -1
+
+
+def _bsk(bsk, k: int, actions: list[list[int]], targets: list[list[int]], charge: int) -> dict:
+    """BSK-RL's episode under our episode's actions, step for step (captures mapped by target id)."""
+    from ground.crosscheck.adapter import satellite_telemetry
+
+    env, sats = bsk.env, bsk.satellites
+    rec: dict[str, list] = {"t": [], "battery": [], "storage": [], "wheels": []}
+
+    def snap():
+        rec["t"].append(float(env.simulator.sim_time))
+        rec["battery"].append([max(float(s.dynamics.battery_charge), 0.0) for s in sats])
+        rec["storage"].append([max(float(s.dynamics.storage_level), 0.0) for s in sats])
+        rec["wheels"].append([np.asarray(s.dynamics.wheel_speeds, float) for s in sats])
+
+    snap()
+    failed_at = np.full(len(sats), np.nan)
+    unlisted = 0
+    for step, (act, tgt) in enumerate(zip(actions, targets, strict=True)):
+        sent = {}
+        for i, s in enumerate(sats):
+            if s.name not in env.agents:
+                continue
+            a = act[i]
+            if a < k:
+                slot = slot_of(tgt[i], satellite_telemetry(s, env, k).target_id)
+                unlisted += slot < 0
+                a = slot if slot >= 0 else charge
+            sent[s.name] = int(a)
+        _, _, term, trunc, _ = env.step(sent)
+        snap()
+        alive = np.array([s.is_alive() for s in sats])
+        failed_at = np.where(np.isnan(failed_at) & ~alive, rec["t"][-1], failed_at)
+        if any(term.values()) or any(trunc.values()) or not env.agents or step == len(actions) - 1:
+            break
+    out = {key: np.array(v, dtype=np.float64) for key, v in rec.items()}
+    return {**out, "failed_at": failed_at, "unlisted": unlisted}
+
+
+def summarize(ours: dict, bsk: dict, scenario: str, seed: int, policy: str) -> dict:
+    """The replay's comparison (pure: records in, summary and series out)."""
+    steps = min(len(ours["t"]), len(bsk["t"]))
+    apart = np.nonzero(np.abs(ours["t"][:steps] - bsk["t"][:steps]) > ALIGN_S)[0]
+    aligned = int(apart[0]) - 1 if apart.size else steps - 1  # step j ends at record j (record 0: the start)
+    t_end = min(ours["t"][-1], bsk["t"][-1])
+    grid = np.arange(0.0, t_end + 1e-9, 10.0)
+    n = ours["battery"].shape[1]
+
+    def on(rec, key, scale):
+        return compare.resample(rec["t"], rec[key].reshape(len(rec["t"]), -1), grid) / scale
+
+    bat_o, bat_b = on(ours, "battery", WH), on(bsk, "battery", WH)
+    sto_o, sto_b = on(ours, "storage", 1e6), on(bsk, "storage", 1e6)
+    w_o, w_b = on(ours, "wheels", RPM), on(bsk, "wheels", RPM)
+
+    def times(x):
+        return [None if np.isnan(v) else float(v) for v in x]
+
+    summary = {
+        "scenario": scenario,
+        "policy": policy,
+        "seed": seed,
+        "steps": {"ours": len(ours["t"]) - 1, "bsk": len(bsk["t"]) - 1},
+        "aligned_steps": aligned,
+        "aligned_until_s": float(ours["t"][aligned]),
+        "captures_not_listed_in_bsk": int(bsk["unlisted"]),
+        "failed_at_s": {"ours": times(ours["failed_at"]), "bsk": times(bsk["failed_at"])},
+        "lowest_battery_wh": {
+            "ours": (ours["battery"].min(0) / WH).round(2).tolist(),
+            "bsk": (bsk["battery"].min(0) / WH).round(2).tolist(),
+        },
+        "battery_gap_wh": {  # ours - BSK-RL per satellite, on the grid
+            "mean": (bat_o - bat_b).mean(0).round(2).tolist(),
+            "at_end": (bat_o - bat_b)[-1].round(2).tolist(),
+            "max_abs": np.abs(bat_o - bat_b).max(0).round(2).tolist(),
+        },
+        "storage_gap_mbit_max_abs": np.abs(sto_o - sto_b).max(0).round(1).tolist(),
+        "wheel_speed_gap_rpm_max_abs": np.abs(w_o - w_b).reshape(len(grid), n, 3).max((0, 2)).round(0).tolist(),
+    }
+    dec = max(1, len(grid) // 400)
+    series = {
+        "grid_t": grid[::dec].round(1).tolist(),
+        "battery_ours_wh": bat_o[::dec].round(3).tolist(),
+        "battery_bsk_wh": bat_b[::dec].round(3).tolist(),
+    }
+    return {"summary": summary, "series": series}
+
+
+def run_replay(scenario: str, bundle: Path, seed: int = 0) -> dict:
+    """Our episode ``seed`` of ``scenario`` under ``bundle``'s policy, replayed in BSK-RL: :func:`summarize`."""
+    from ground.crosscheck.bsk_env import EpisodeDraw, build_env
+    from interfaces.actions import Action
+    from sim.scenarios import get_scenario
+
+    cfg = get_scenario(scenario)
+    ours = _ours(cfg, seed, Path(bundle))
+    env = ours.pop("env")
+    fresh = type(env)(cfg, num_envs=1, seed=seed, autoreset=False)  # the episode as it starts
+    bsk = build_env(cfg, fresh.orbits_j2000)
+    bsk.reset(EpisodeDraw.from_sim(fresh, 0, seed=seed))
+    charge = Action.CHARGE.index(cfg.k)
+    theirs = _bsk(bsk, cfg.k, ours["actions"], ours["targets"], charge)
+    return summarize(ours, theirs, cfg.name, seed, f"bundle:{Path(bundle).name}")
+
+
+def replay_markdown(results: list[dict]) -> str:
+    """One row per replayed episode: alignment, failures, lowest charge and battery gaps per satellite."""
+    lines = [
+        "# A policy's episode replayed decision for decision in BSK-RL",
+        "",
+        "Generated by `eomarl crosscheck replay` (docs/fidelity.md): our episode under the policy, its actions "
+        "sent step by step to BSK-RL in the same episode. Battery gap: ours - BSK-RL, per satellite, on a 10 s "
+        "grid. Aligned: the steps whose end times differ by at most "
+        f"{ALIGN_S:.0f} s.",
+        "",
+        "| scenario | policy | seed | steps ours / BSK | aligned until | first failure [s] ours / BSK "
+        "| lowest battery [Wh] ours / BSK | battery gap mean / end [Wh] | unlisted captures |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        s = r["summary"]
+        gap = s["battery_gap_wh"]
+
+        def per_sat(values, fmt="{:.1f}"):
+            return " ".join("-" if v is None else fmt.format(v) for v in values)
+
+        lines.append(
+            f"| {s['scenario']} | {s['policy']} | {s['seed']} | {s['steps']['ours']} / {s['steps']['bsk']} "
+            f"| step {s['aligned_steps']} ({s['aligned_until_s']:.0f} s) "
+            f"| {per_sat(s['failed_at_s']['ours'], '{:.0f}')} / {per_sat(s['failed_at_s']['bsk'], '{:.0f}')} "
+            f"| {per_sat(s['lowest_battery_wh']['ours'])} / {per_sat(s['lowest_battery_wh']['bsk'])} "
+            f"| {per_sat(gap['mean'], '{:+.1f}')} / {per_sat(gap['at_end'], '{:+.1f}')} "
+            f"| {s['captures_not_listed_in_bsk']} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_replay(results: list[dict], path: Path) -> None:
+    """Battery of every satellite in both simulators, one panel per replayed episode."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(5 * len(results), 3.8), squeeze=False)
+    for ax, r in zip(axes[0], results, strict=True):
+        s, ser = r["summary"], r["series"]
+        t = np.asarray(ser["grid_t"])
+        bo, bb = np.asarray(ser["battery_ours_wh"]), np.asarray(ser["battery_bsk_wh"])
+        for i in range(bo.shape[1]):
+            ax.plot(t, bo[:, i], color=f"C{i}", label=f"sat {i}: ours")
+            ax.plot(t, bb[:, i], color=f"C{i}", ls="--", label=f"sat {i}: BSK-RL")
+        ax.axvline(s["aligned_until_s"], color="k", lw=0.8, ls=":", label="aligned until")
+        ax.set(title=f"{s['scenario']} {s['policy']} seed {s['seed']}", xlabel="time [s]", ylabel="battery [Wh]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
