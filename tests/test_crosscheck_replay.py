@@ -5,10 +5,11 @@ import numpy as np
 from ground.crosscheck import replay
 
 
-def _record(t, battery_wh, failed_at=(np.nan, np.nan)):
+def _record(t, battery_wh, failed_at=(np.nan, np.nan), kinds=None):
     t = np.asarray(t, float)
     n = len(battery_wh[0])
     return {
+        "kinds": kinds if kinds is not None else [[0] * n] * (t.size - 1),
         "t": t,
         "battery": np.asarray(battery_wh, float) * replay.WH,
         "storage": np.zeros((t.size, n)),
@@ -23,19 +24,38 @@ def test_a_capture_goes_to_the_slot_that_lists_its_target():
     assert replay.slot_of(-1, np.array([-1, -1, -1, -1])) == -1  # an empty slot is no target
 
 
-def test_summary_finds_where_the_step_ends_part_and_the_battery_gap():
-    # satellite 0 loses 1 Wh more here than in BSK-RL by the end; satellite 1 agrees; step 3 ends 30 s apart
-    ours = _record([0, 20, 40, 90, 120], [[10, 10], [9, 10], [8, 9], [7, 8], [6, 8]], failed_at=(120.0, np.nan))
-    bsk = {**_record([0, 20, 41, 60, 120], [[10, 10], [9.5, 10], [8.5, 9], [8, 8.5], [7, 8]]), "unlisted": 2}
+def test_bsk_rl_gets_the_decision_in_force_at_its_time():
+    starts = np.array([0.0, 24.0, 184.0])
+    assert [replay.decision_at(starts, t) for t in (0.0, 23.9, 24.0, 27.0, 183.0, 184.0, 500.0)] == [
+        0,
+        0,
+        1,
+        1,
+        1,
+        2,
+        2,
+    ]
+
+
+def test_summary_gives_failures_lowest_charge_and_the_battery_gap():
+    # satellite 0 loses 1 Wh more here than in BSK-RL by the end; satellite 1 agrees
+    kinds = [[0, 3], [0, 0], [2, 0], [0, 1]]  # per step: capture, downlink, desaturate, charge (TASKS)
+    ours = _record([0, 20, 40, 90, 120], [[10, 10], [9, 10], [8, 9], [7, 8], [6, 8]], (120.0, np.nan), kinds)
+    ours["energy_j"] = {"wheel_motor": np.array([7200.0, 0.0])}
+    bsk = _record([0, 20, 41, 60, 120], [[10, 10], [9.5, 10], [8.5, 9], [8, 8.5], [7, 8]])
+    bsk.update(captures=5, unlisted=2)
     out = replay.summarize(ours, bsk, "cluster-random", 3, "bundle:b")
     s = out["summary"]
-    assert s["aligned_steps"] == 2 and s["aligned_until_s"] == 40.0  # step 3 ends at 90 s here, 60 s there
     assert s["steps"] == {"ours": 4, "bsk": 4}
     assert s["failed_at_s"] == {"ours": [120.0, None], "bsk": [None, None]}
     assert s["lowest_battery_wh"] == {"ours": [6.0, 8.0], "bsk": [7.0, 8.0]}
     assert s["battery_gap_wh"]["at_end"] == [-1.0, 0.0]
     assert s["battery_gap_wh"]["max_abs"][0] == 1.0
-    assert s["captures_not_listed_in_bsk"] == 2
+    assert (s["captures_sent"], s["captures_not_listed_in_bsk"]) == (5, 2)
+    # steps of 20, 20, 50 and 30 s
+    assert s["task_time_share"]["ours"][0] == {"capture": 0.583, "downlink": 0.0, "desaturate": 0.417, "charge": 0.0}
+    assert s["task_time_share"]["ours"][1] == {"capture": 0.583, "downlink": 0.25, "desaturate": 0.0, "charge": 0.167}
+    assert s["ours_energy_wh"] == {"wheel_motor": [2.0, 0.0]}
     assert len(out["series"]["grid_t"]) == 13  # 0..120 s every 10 s
     table = replay.replay_markdown([out])
-    assert "| cluster-random | bundle:b | 3 | 4 / 4 | step 2 (40 s) | 120 - / - - | 6.0 8.0 / 7.0 8.0 |" in table
+    assert "| cluster-random | bundle:b | 3 | 4 / 4 | 5 / 2 | 120 - / - - | 6.0 8.0 / 7.0 8.0 |" in table

@@ -2,16 +2,16 @@
 
 The transfer table plays a policy closed-loop in each simulator, so once one capture differs the two
 episodes part, and a failure in one and not the other says little about the physics. Here the policy
-plays our episode, and the actions it chose there are sent, step by step, to BSK-RL reset into the
-same episode (targets, orbits, initial resources; :mod:`ground.crosscheck.bsk_env`). A capture is sent
-as the slot that lists the same target in BSK-RL's next-K list (the two lists can differ in order near
-a window's edge); a capture whose target BSK-RL does not list is sent as charging and counted. Each
-simulator's battery [Wh], stored data [Mbit] and wheel speeds [rpm] of every satellite are recorded at
-every step end and compared on a 10 s grid, with each satellite's lowest charge and first failure.
-
-The replay stays aligned while the two simulators' step ends stay close: the summary gives the first
-step whose end time differs by more than :data:`ALIGN_S` (past it, the same step index is a
-different moment in each simulator and the comparison is only indicative).
+plays our episode, and the decisions it took there are sent to BSK-RL reset into the same episode
+(targets, orbits, initial resources; :mod:`ground.crosscheck.bsk_env`), by time: at each of BSK-RL's
+decision steps, the decision our episode had in force at that moment. The two simulators' steps end
+at their own events, so the same schedule of tasks (capture, downlink, charge, desaturate) runs in
+both, which is what the power and momentum budgets follow. A capture is sent as the slot that lists
+the same target in BSK-RL's next-K list; one whose target BSK-RL does not list (imaged there already,
+or its window closed) is sent as a capture of its first listed target (charging where it lists none),
+so the task schedule stays the same, and counted. Each simulator's battery [Wh], stored data
+[Mbit] and wheel speeds [rpm] of every satellite are recorded at every step end and compared on a 10 s
+grid, with each satellite's lowest charge and first failure.
 
 Needs ``bsk`` and ``bsk-rl``; ``eomarl crosscheck replay`` runs it.
 """
@@ -26,14 +26,13 @@ import numpy as np
 from ground.crosscheck import compare
 
 RPM = 2.0 * math.pi / 60.0
-ALIGN_S = 5.0
-"""Step ends further apart than this [s] end the aligned part of a replay."""
 WH = 3600.0
 
 
 def _ours(cfg, seed: int, bundle: Path) -> dict:
     """Our episode under the bundle's policy: per step end time, the actions, the captures' target ids
-    and every satellite's battery [J], storage [bit], wheel speeds [rad/s]; failure times."""
+    and every satellite's battery [J], storage [bit], wheel speeds [rad/s]; failure times; the energy
+    [J] each satellite took in (solar), spent (loads and wheels) and spent on its wheels' motors."""
     from ground.crosscheck.transfer import make_factory
     from sim.core import VectorConstellation
 
@@ -41,13 +40,17 @@ def _ours(cfg, seed: int, bundle: Path) -> dict:
     policy = make_factory("bundle", seed=seed, bundle=bundle)(env)
     rec: dict[str, list] = {"t": [0.0], "battery": [env.battery_j[0].copy()], "storage": [env.storage_bits[0].copy()]}
     rec["wheels"] = [env.wheel_speed[0].copy()]
-    actions, targets = [], []
+    actions, targets, kinds = [], [], []
     failed_at = np.full(env.n, np.nan)
+    energy = {"solar_in": np.zeros(env.n), "out": np.zeros(env.n), "wheel_motor": np.zeros(env.n)}
     k = env.k
     while True:
         obs, mask = env._observe_and_mask()
         act = np.asarray(policy(obs[0], mask[0]), dtype=np.int64).reshape(env.n)
         targets.append([int(env.up_tgt[0, i, a]) if a < k else -1 for i, a in enumerate(act)])
+        kinds.append(
+            [task_kind(int(a), k) if live else TASKS.index("charge") for a, live in zip(act, env.alive[0], strict=True)]
+        )
         actions.append(act.tolist())
         _, _, term, trunc, info = env.step(act[None])
         rec["t"].append(float(env.t[0]))
@@ -55,10 +58,16 @@ def _ours(cfg, seed: int, bundle: Path) -> dict:
         rec["storage"].append(env.storage_bits[0].copy())
         rec["wheels"].append(env.wheel_speed[0].copy())
         failed_at = np.where(np.isnan(failed_at) & info["sat_failed"][0], env.t[0], failed_at)
+        energy["solar_in"] += info["energy_in_j"][0]
+        energy["out"] += info["energy_out_j"][0]
+        energy["wheel_motor"] += info["wheel_motor_energy_j"][0]
         if term[0] or trunc[0]:
             break
     out = {key: np.array(v, dtype=np.float64) for key, v in rec.items()}
-    return {**out, "actions": actions, "targets": targets, "failed_at": failed_at, "env": env}
+    return {
+        **out, "actions": actions, "targets": targets, "kinds": kinds, "failed_at": failed_at, "energy_j": energy,
+        "env": env,
+    }  # fmt: skip
 
 
 def slot_of(target: int, listed: np.ndarray) -> int:
@@ -67,11 +76,43 @@ def slot_of(target: int, listed: np.ndarray) -> int:
     return int(hits[0]) if target >= 0 and hits.size else -1
 
 
-def _bsk(bsk, k: int, actions: list[list[int]], targets: list[list[int]], charge: int) -> dict:
-    """BSK-RL's episode under our episode's actions, step for step (captures mapped by target id)."""
+TASKS = ("capture", "downlink", "desaturate", "charge")
+
+
+def task_kind(action: int, k: int) -> int:
+    """Index into :data:`TASKS` of an action (any of the K capture slots is a capture)."""
+    from interfaces.actions import Action
+
+    if action < k:
+        return 0
+    return 1 + [Action.DOWNLINK, Action.DESATURATE, Action.CHARGE].index(Action(action - k))
+
+
+def time_shares(t: np.ndarray, kinds: list[list[int]]) -> list[dict[str, float]]:
+    """Per satellite, the share of the time [0, t[-1]] spent in each task of :data:`TASKS` (step j runs
+    from t[j] to t[j + 1] with the kinds of row j)."""
+    dt = np.diff(np.asarray(t, float))[: len(kinds)]
+    kind = np.asarray(kinds, dtype=np.int64).reshape(len(dt), -1)
+    total = max(float(dt.sum()), 1e-9)
+    return [
+        {name: round(float(dt[kind[:, i] == j].sum() / total), 3) for j, name in enumerate(TASKS)}
+        for i in range(kind.shape[1])
+    ]
+
+
+def decision_at(starts: np.ndarray, t: float) -> int:
+    """Index of our decision in force at time ``t`` [s]: the last whose step started at or before it."""
+    return max(int(np.searchsorted(starts, t + 1e-6, side="right")) - 1, 0)
+
+
+def _bsk(bsk, k: int, ours: dict, charge: int) -> dict:
+    """BSK-RL's episode under our episode's decisions, by time: at each of its steps it is sent the decision
+    our episode had in force then (a capture as the slot listing the same target; charging where BSK-RL
+    does not list it, imaged already or its window closed, its first listed target), until our episode's end."""
     from ground.crosscheck.adapter import satellite_telemetry
 
     env, sats = bsk.env, bsk.satellites
+    starts, t_end = ours["t"][:-1], float(ours["t"][-1])
     rec: dict[str, list] = {"t": [], "battery": [], "storage": [], "wheels": []}
 
     def snap():
@@ -82,33 +123,37 @@ def _bsk(bsk, k: int, actions: list[list[int]], targets: list[list[int]], charge
 
     snap()
     failed_at = np.full(len(sats), np.nan)
-    unlisted = 0
-    for step, (act, tgt) in enumerate(zip(actions, targets, strict=True)):
+    captures = unlisted = 0
+    sent_kinds: list[list[int]] = []
+    while rec["t"][-1] < t_end - 1e-6:
+        j = decision_at(starts, rec["t"][-1])
         sent = {}
         for i, s in enumerate(sats):
             if s.name not in env.agents:
                 continue
-            a = act[i]
+            a = ours["actions"][j][i]
             if a < k:
-                slot = slot_of(tgt[i], satellite_telemetry(s, env, k).target_id)
+                listed = satellite_telemetry(s, env, k).target_id
+                slot = slot_of(ours["targets"][j][i], listed)
+                captures += 1
                 unlisted += slot < 0
-                a = slot if slot >= 0 else charge
+                # a target BSK-RL does not list: its first listed one (the task, and so the power and
+                # momentum budget, stays a capture); charging only where it lists none
+                a = slot if slot >= 0 else (0 if listed[0] >= 0 else charge)
             sent[s.name] = int(a)
+        sent_kinds.append([task_kind(sent.get(s.name, charge), k) for s in sats])
         _, _, term, trunc, _ = env.step(sent)
         snap()
         alive = np.array([s.is_alive() for s in sats])
         failed_at = np.where(np.isnan(failed_at) & ~alive, rec["t"][-1], failed_at)
-        if any(term.values()) or any(trunc.values()) or not env.agents or step == len(actions) - 1:
+        if any(term.values()) or any(trunc.values()) or not env.agents:
             break
     out = {key: np.array(v, dtype=np.float64) for key, v in rec.items()}
-    return {**out, "failed_at": failed_at, "unlisted": unlisted}
+    return {**out, "failed_at": failed_at, "captures": captures, "unlisted": unlisted, "kinds": sent_kinds}
 
 
 def summarize(ours: dict, bsk: dict, scenario: str, seed: int, policy: str) -> dict:
     """The replay's comparison (pure: records in, summary and series out)."""
-    steps = min(len(ours["t"]), len(bsk["t"]))
-    apart = np.nonzero(np.abs(ours["t"][:steps] - bsk["t"][:steps]) > ALIGN_S)[0]
-    aligned = int(apart[0]) - 1 if apart.size else steps - 1  # step j ends at record j (record 0: the start)
     t_end = min(ours["t"][-1], bsk["t"][-1])
     grid = np.arange(0.0, t_end + 1e-9, 10.0)
     n = ours["battery"].shape[1]
@@ -128,8 +173,9 @@ def summarize(ours: dict, bsk: dict, scenario: str, seed: int, policy: str) -> d
         "policy": policy,
         "seed": seed,
         "steps": {"ours": len(ours["t"]) - 1, "bsk": len(bsk["t"]) - 1},
-        "aligned_steps": aligned,
-        "aligned_until_s": float(ours["t"][aligned]),
+        "task_time_share": {"ours": time_shares(ours["t"], ours["kinds"]), "bsk": time_shares(bsk["t"], bsk["kinds"])},
+        "captures_sent": int(bsk["captures"]),
+        "ours_energy_wh": {key: (v / WH).round(1).tolist() for key, v in ours.get("energy_j", {}).items()},
         "captures_not_listed_in_bsk": int(bsk["unlisted"]),
         "failed_at_s": {"ours": times(ours["failed_at"]), "bsk": times(bsk["failed_at"])},
         "lowest_battery_wh": {
@@ -166,7 +212,7 @@ def run_replay(scenario: str, bundle: Path, seed: int = 0) -> dict:
     bsk = build_env(cfg, fresh.orbits_j2000)
     bsk.reset(EpisodeDraw.from_sim(fresh, 0, seed=seed))
     charge = Action.CHARGE.index(cfg.k)
-    theirs = _bsk(bsk, cfg.k, ours["actions"], ours["targets"], charge)
+    theirs = _bsk(bsk, cfg.k, ours, charge)
     return summarize(ours, theirs, cfg.name, seed, f"bundle:{Path(bundle).name}")
 
 
@@ -175,14 +221,14 @@ def replay_markdown(results: list[dict]) -> str:
     lines = [
         "# A policy's episode replayed decision for decision in BSK-RL",
         "",
-        "Generated by `eomarl crosscheck replay` (docs/fidelity.md): our episode under the policy, its actions "
-        "sent step by step to BSK-RL in the same episode. Battery gap: ours - BSK-RL, per satellite, on a 10 s "
-        "grid. Aligned: the steps whose end times differ by at most "
-        f"{ALIGN_S:.0f} s.",
+        "Generated by `eomarl crosscheck replay` (docs/fidelity.md): our episode under the policy, its decisions "
+        "sent to BSK-RL in the same episode by time (each BSK-RL step gets the one in force in ours then). "
+        "Battery gap: ours - BSK-RL, per satellite, on a 10 s "
+        "grid. Captures: those sent to BSK-RL, and how many targets it did not list (sent as its first listed one).",
         "",
-        "| scenario | policy | seed | steps ours / BSK | aligned until | first failure [s] ours / BSK "
-        "| lowest battery [Wh] ours / BSK | battery gap mean / end [Wh] | unlisted captures |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| scenario | policy | seed | steps ours / BSK | captures sent / unlisted | first failure [s] ours / BSK "
+        "| lowest battery [Wh] ours / BSK | battery gap mean / end [Wh] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         s = r["summary"]
@@ -193,11 +239,11 @@ def replay_markdown(results: list[dict]) -> str:
 
         lines.append(
             f"| {s['scenario']} | {s['policy']} | {s['seed']} | {s['steps']['ours']} / {s['steps']['bsk']} "
-            f"| step {s['aligned_steps']} ({s['aligned_until_s']:.0f} s) "
+            f"| {s['captures_sent']} / {s['captures_not_listed_in_bsk']} "
             f"| {per_sat(s['failed_at_s']['ours'], '{:.0f}')} / {per_sat(s['failed_at_s']['bsk'], '{:.0f}')} "
             f"| {per_sat(s['lowest_battery_wh']['ours'])} / {per_sat(s['lowest_battery_wh']['bsk'])} "
             f"| {per_sat(gap['mean'], '{:+.1f}')} / {per_sat(gap['at_end'], '{:+.1f}')} "
-            f"| {s['captures_not_listed_in_bsk']} |"
+            f"|"
         )
     return "\n".join(lines) + "\n"
 
@@ -217,7 +263,6 @@ def plot_replay(results: list[dict], path: Path) -> None:
         for i in range(bo.shape[1]):
             ax.plot(t, bo[:, i], color=f"C{i}", label=f"sat {i}: ours")
             ax.plot(t, bb[:, i], color=f"C{i}", ls="--", label=f"sat {i}: BSK-RL")
-        ax.axvline(s["aligned_until_s"], color="k", lw=0.8, ls=":", label="aligned until")
         ax.set(title=f"{s['scenario']} {s['policy']} seed {s['seed']}", xlabel="time [s]", ylabel="battery [Wh]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6)
