@@ -22,6 +22,10 @@ def test_a_capture_goes_to_the_slot_that_lists_its_target():
     assert replay.slot_of(17, np.array([4, 17, 9, -1])) == 1
     assert replay.slot_of(17, np.array([4, 9, -1, -1])) == -1  # not listed: sent as charging
     assert replay.slot_of(-1, np.array([-1, -1, -1, -1])) == -1  # an empty slot is no target
+    # an unlisted target: the same slot, else the last listed one, else charging (action 6 with K = 4)
+    assert replay.fallback_slot(3, np.array([4, 9, 2, 8]), 6) == 3
+    assert replay.fallback_slot(3, np.array([4, 9, -1, -1]), 6) == 1
+    assert replay.fallback_slot(0, np.array([-1, -1, -1, -1]), 6) == 6
 
 
 def test_bsk_rl_gets_the_decision_in_force_at_its_time():
