@@ -94,8 +94,12 @@ def our_ready_s(case: dict, sat: SatelliteConfig | None = None) -> dict[str, flo
     return {"closed_loop_s": float(closed), "eigen_axis_s": float(eigen[0])}
 
 
-def run_basilisk_slew(case: dict, sat: SatelliteConfig | None = None, horizon_s: float = HORIZON_S) -> dict:
-    """The case in Basilisk: the principal-angle error [rad] each second and the wheel speeds at the end."""
+def run_basilisk_slew(
+    case: dict, sat: SatelliteConfig | None = None, horizon_s: float = HORIZON_S, record_wheels: bool = False
+) -> dict:
+    """The case in Basilisk: the principal-angle error [rad] each second and the wheel speeds at the end;
+    with ``record_wheels`` also each wheel's applied motor torque [N m] and speed [rad/s] each second
+    (``wheel_torque_n_m``, ``wheel_speed_rad_s``, (T, 3) arrays: what ``ReactionWheelPower`` prices)."""
     from Basilisk.architecture import messaging
     from Basilisk.fswAlgorithms import (
         attTrackingError,
@@ -174,12 +178,19 @@ def run_basilisk_slew(case: dict, sat: SatelliteConfig | None = None, horizon_s:
     speeds = wheels.rwSpeedOutMsg.recorder()
     sim.AddModelToTask("fsw", guid)
     sim.AddModelToTask("fsw", speeds)
+    applied = [wheels.rwOutMsgs[k].recorder() for k in range(3)] if record_wheels else []
+    for rec in applied:
+        sim.AddModelToTask("fsw", rec)
     sim.InitializeSimulation()
     sim.ConfigureStopTime(macros.sec2nano(horizon_s))
     sim.ExecuteSimulation()
     sigma = np.asarray(guid.sigma_BR)
     error = 4.0 * np.arctan(np.linalg.norm(sigma, axis=1))
-    return {"error_rad": error.tolist(), "wheel_rpm_end": (np.asarray(speeds.wheelSpeeds)[-1, :3] / RPM).tolist()}
+    out = {"error_rad": error.tolist(), "wheel_rpm_end": (np.asarray(speeds.wheelSpeeds)[-1, :3] / RPM).tolist()}
+    if record_wheels:
+        out["wheel_torque_n_m"] = np.stack([np.asarray(rec.u_current) for rec in applied], axis=1)
+        out["wheel_speed_rad_s"] = np.asarray(speeds.wheelSpeeds)[:, :3]
+    return out
 
 
 def run_slews(seed: int = 0, progress=None) -> dict:
