@@ -22,6 +22,8 @@ from sim.scenarios import get_scenario
 WHEEL_RPM = ((3000, -3000, 3000), (1500, 1500, -1500), (-2000, 500, 2500), (1000, -700, 400))
 SWEEP_RPM = (250, 500, 1000, 1500, 2000, 2500, 2750, 3000, 3250, 3500, 4000, 5000)
 """Wheel speeds s of the sweep, all three wheels at (s, -s, s) rpm."""
+RANDOM_CASES = 24
+"""Boresight holds from wheel speeds drawn as the paper's randomisation does, U(-3000, 3000) rpm each (seed 0)."""
 SETTLE_S = 100
 
 
@@ -53,6 +55,24 @@ def main() -> None:
         u = run_basilisk_slew(case, horizon_s=600.0, record_wheels=True)["wheel_torque_n_m"][SETTLE_S:]
         cells.append(" / ".join(f"{x:.3f}" for x in np.abs(u).mean(0)))
     print("| mean abs(u), wheels 1 / 2 / 3 | " + " | ".join(cells) + " |")
+    print()
+    print(f"{RANDOM_CASES} boresight holds from U(-3000, 3000) rpm per wheel (seed 0), sorted by |Omega| (rpm).")
+    print()
+    print("| wheels [rpm] | abs(Omega) [rpm] | mean applied abs(u) per wheel [N m] | Basilisk [W] | ours [W] | ratio |")
+    print("|---|---|---|---|---|---|")
+    rng = np.random.default_rng(0)
+    draws = sorted(
+        (rng.uniform(-3000.0, 3000.0, 3) for _ in range(RANDOM_CASES)), key=lambda w: float(np.linalg.norm(w))
+    )
+    for rpm in draws:
+        case = {"axis": [0.0, 1.0, 0.0], "theta_deg": 1e-6, "wheel_rpm": rpm.tolist(), "guidance": "boresight"}
+        run = run_basilisk_slew(case, horizon_s=600.0, record_wheels=True)
+        u, w = run["wheel_torque_n_m"][SETTLE_S:], run["wheel_speed_rad_s"][SETTLE_S:]
+        theirs = float((np.maximum(w * u, 0.0) / e2m).sum(1).mean())
+        ours = float((u_hold * np.abs(w).mean(0) / (2.0 * e2m)).sum())
+        mean_u = " ".join(f"{x:.3f}" for x in np.abs(u).mean(0))
+        speeds = ", ".join(f"{x:+.0f}" for x in rpm)
+        print(f"| {speeds} | {np.linalg.norm(rpm):.0f} | {mean_u} | {theirs:.1f} | {ours:.1f} | {ours / theirs:.2f} |")
 
 
 if __name__ == "__main__":
