@@ -7,7 +7,8 @@ a boresight) for 600 s from given wheel speeds; after the first 100 s, per wheel
 |motor torque| and, summed over the wheels, ReactionWheelPower's electrical power without the base load,
 max(Omega u, 0) / eta_e2m (BSK-RL: eta_e2m = 0.5, nothing recovered), against ours, the holding cycle's
 u_hold |Omega| / (2 eta_e2m) per wheel (:func:`sim.wheel_power.dither_activity_j` over one second,
-u_hold from :mod:`sim.attitude_control`).
+u_hold the cycle's torque limit times :func:`sim.attitude_control.limit_cycle_torque_fraction` at the
+hold's wheel-speed norm).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from ground.crosscheck import offline
 from ground.crosscheck.slew import run_basilisk_slew
+from sim.attitude_control import limit_cycle_torque_fraction
 from sim.satellites import SatelliteArrays
 from sim.scenarios import get_scenario
 
@@ -30,7 +32,15 @@ SETTLE_S = 100
 def main() -> None:
     offline.activate()
     sat = SatelliteArrays.from_config(get_scenario("single"))
-    u_hold, e2m = sat.hold_torque[0], float(sat.wheel_e2m[0])
+    e2m = float(sat.wheel_e2m[0])
+
+    def ours_w(w: np.ndarray) -> float:
+        mean_speed = np.abs(w).mean(0)
+        fraction = limit_cycle_torque_fraction(
+            sat.hold_fraction_low[0], np.linalg.norm(w.mean(0)), sat.hold_band_rad_s[0]
+        )
+        return float((sat.hold_torque[0] * fraction * mean_speed / (2.0 * e2m)).sum())
+
     print(
         "| guidance | wheels [rpm] | mean applied abs(u) per wheel [N m] | Basilisk [W] | ours [W] | ours / Basilisk |"
     )
@@ -41,7 +51,7 @@ def main() -> None:
             run = run_basilisk_slew(case, horizon_s=600.0, record_wheels=True)
             u, w = run["wheel_torque_n_m"][SETTLE_S:], run["wheel_speed_rad_s"][SETTLE_S:]
             theirs = float((np.maximum(w * u, 0.0) / e2m).sum(1).mean())
-            ours = float((u_hold * np.abs(w).mean(0) / (2.0 * e2m)).sum())
+            ours = ours_w(w)
             mean_u = " ".join(f"{x:.3f}" for x in np.abs(u).mean(0))
             print(f"| {guidance} | {rpm} | {mean_u} | {theirs:.1f} | {ours:.1f} | {ours / theirs:.2f} |")
     print()
@@ -69,7 +79,7 @@ def main() -> None:
         run = run_basilisk_slew(case, horizon_s=600.0, record_wheels=True)
         u, w = run["wheel_torque_n_m"][SETTLE_S:], run["wheel_speed_rad_s"][SETTLE_S:]
         theirs = float((np.maximum(w * u, 0.0) / e2m).sum(1).mean())
-        ours = float((u_hold * np.abs(w).mean(0) / (2.0 * e2m)).sum())
+        ours = ours_w(w)
         mean_u = " ".join(f"{x:.3f}" for x in np.abs(u).mean(0))
         speeds = ", ".join(f"{x:+.0f}" for x in rpm)
         print(f"| {speeds} | {np.linalg.norm(rpm):.0f} | {mean_u} | {theirs:.1f} | {ours:.1f} | {ours / theirs:.2f} |")

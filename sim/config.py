@@ -92,6 +92,20 @@ class SatelliteConfig(_Strict):
     )
     steering_gain_k1: float = Field(0.25, gt=0, description="MRP steering gain K1 (BSK-RL) [rad/s]")
     steering_gain_k3: float = Field(3.0, ge=0, description="MRP steering gain K3 (BSK-RL) [rad/s]")
+    hold_torque_fraction_low: tuple[Fraction, Fraction, Fraction] = Field(
+        (0.89, 0.885, 0.755),
+        description="mean |u| of the holding limit cycle per body axis, as a fraction of u_max, while the wheels "
+        "store little momentum (Basilisk, BSK-RL's spacecraft; docs/fidelity.md) [-]",
+    )
+    hold_saturation_rpm: tuple[PositiveFloat, PositiveFloat] = Field(
+        (3300.0, 3800.0),
+        description="wheel-speed-vector norm over which the holding cycle's mean |u| rises to u_max [rpm]",
+    )
+
+    @field_validator("hold_saturation_rpm")
+    @classmethod
+    def _hold_band(cls, value: tuple[float, float]) -> tuple[float, float]:
+        return _check_range(value, "hold_saturation_rpm")
 
     @property
     def battery_capacity_j(self) -> float:

@@ -61,6 +61,8 @@ class SatelliteArrays:
     wheel_torque_limit: np.ndarray  # slew acceleration x largest inertia [N m] (BSK-RL u_max as we map it)
     hold_torque: np.ndarray  # (N, 3): mean |wheel torque| of the holding limit cycle [N m]
     hold_amplitude: np.ndarray  # (N, 3): the cycle's wheel-speed swing [rad/s]
+    hold_fraction_low: np.ndarray  # (N, 3): the cycle's mean |u| / hold_torque with little stored momentum
+    hold_band_rad_s: np.ndarray  # (N, 2): wheel-speed norms over which it rises to 1 [rad/s]
     steering_k1: np.ndarray  # MRP steering gains (sim.kernels.steering) [rad/s]
     steering_k3: np.ndarray
     servo_p: np.ndarray  # rate-servo gains: P [N m s], Ki [N m]
@@ -113,6 +115,9 @@ class SatelliteArrays:
             wheel_torque_limit=u_max,
             hold_torque=hold,
             hold_amplitude=swing,
+            hold_fraction_low=np.array([s.hold_torque_fraction_low for s in sats], dtype=np.float64).reshape(-1, 3),
+            hold_band_rad_s=np.array([s.hold_saturation_rpm for s in sats], dtype=np.float64).reshape(-1, 2)
+            * (2 * np.pi / 60),
             steering_k1=arr(lambda s: s.steering_gain_k1),
             steering_k3=arr(lambda s: s.steering_gain_k3),
             servo_p=arr(lambda s: s.rate_servo_gain_n_m_s),

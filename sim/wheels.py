@@ -35,7 +35,7 @@ def tracking_energy_j(env: VectorConstellation, dt: np.ndarray) -> np.ndarray:
     energy = np.empty_like(env.slew_dur)
     kpw.tracking_energy(
         env._att_settled, env._h, env._wheel_ref, dt.reshape(-1), sat.wheel_inertia, sat.hold_torque,
-        sat.hold_amplitude, sat.wheel_e2m, sat.wheel_m2e, energy,
+        sat.hold_amplitude, sat.hold_fraction_low, sat.hold_band_rad_s, sat.wheel_e2m, sat.wheel_m2e, energy,
     )  # fmt: skip
     return energy
 

@@ -17,6 +17,7 @@ from sim.attitude import (
     slew_time_s,
     time_along_slew_s,
 )
+from sim.attitude_control import limit_cycle_torque_fraction
 from sim.kernels import pointing as kp
 from sim.kernels import power as kpw
 from sim.kernels import slew
@@ -229,18 +230,24 @@ def test_tracking_energy_moves_the_wheels_to_the_settled_speeds_under_the_limit_
     settled, h, ref = _dcms(rng), rng.normal(size=(3, B, N)) * 30, rng.uniform(-300, 300, (3, B, N))
     dt, jw = rng.uniform(0, 60, B), np.full(N, J)
     hold_u, hold_a = np.full((N, 3), 0.2), rng.uniform(0, 50, (N, 3))
+    hold_low, band = rng.uniform(0.5, 1.0, (N, 3)), np.array([[300.0, 400.0]] * N)  # norms spread over the band
     e2m, m2e = np.full(N, 0.5), np.zeros(N)
     got, ref0 = np.empty((B, N)), ref.copy()
-    kpw.tracking_energy(settled, h, ref, dt, jw, hold_u, hold_a, e2m, m2e, got)
+    kpw.tracking_energy(settled, h, ref, dt, jw, hold_u, hold_a, hold_low, band, e2m, m2e, got)
     w_set = (settled[:, 0] * h[0] + settled[:, 1] * h[1] + settled[:, 2] * h[2]) / jw
-    dither = dither_activity_j(0.5 * (ref0 + w_set), hold_u.T[:, None, :], hold_a.T[:, None, :], dt[:, None])
+    mean = 0.5 * (ref0 + w_set)
+    fraction = limit_cycle_torque_fraction(hold_low.T[:, None, :], np.linalg.norm(mean, axis=0), band)
+    assert fraction.min() < 0.99 and (fraction == 1.0).any()
+    torque = hold_u.T[:, None, :] * fraction
+    dither = dither_activity_j(mean, torque, hold_a.T[:, None, :], dt[:, None])
     want = motor_energy_j(kinetic_energy_j(ref0, jw), kinetic_energy_j(w_set, jw), e2m, m2e, dither)
-    assert np.array_equal(got, want) and np.array_equal(ref, w_set)
+    np.testing.assert_allclose(got, want, rtol=1e-13)
+    assert np.array_equal(ref, w_set)
     # by hand, m2e = 0: each wheel pays (max(D, |dKE|) + dKE) / 2 / e2m
     d_ke = 0.5 * J * (w_set**2 - ref0**2)
-    w = np.abs(0.5 * (ref0 + w_set))
+    w = np.abs(mean)
     a = hold_a.T[:, None, :]
-    d = 0.2 * dt[:, None] * np.where(w >= a, w, (a**2 + w**2) / (2 * a))
+    d = torque * dt[:, None] * np.where(w >= a, w, (a**2 + w**2) / (2 * a))
     np.testing.assert_allclose(got, ((np.maximum(d, np.abs(d_ke)) + d_ke) / 2 / 0.5).sum(0), rtol=1e-10)
 
 

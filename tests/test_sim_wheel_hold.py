@@ -16,6 +16,7 @@ from sim.attitude import momentum_transfer_time_s
 from sim.attitude_control import (
     limit_cycle_amplitude_rad_s,
     limit_cycle_period_s,
+    limit_cycle_torque_fraction,
     limit_cycle_torque_n_m,
     servo_loop_gain,
 )
@@ -94,11 +95,48 @@ def test_holding_with_a_fast_wheel_costs_the_limit_cycle(m2e):
     _, _, _, _, info = env.step(np.array([[charge]]))
     dt = float(info["step_duration_s"][0])
     a = env.sat.hold_amplitude[0]
+    # |Omega| = 300 rad/s (2865 rpm) is below the saturation band: the cycle's mean |u| is the low fraction
+    frac = np.array(env.config.satellite.hold_torque_fraction_low)
     # per wheel u T f(|Omega|) moved both ways; half of it gained: costs / e2m, the other half returns m2e
-    activity = U * dt * np.array([a[0] / 2, a[1] / 2, omega0])
+    activity = U * frac * dt * np.array([a[0] / 2, a[1] / 2, omega0])
     expected = (0.5 * activity).sum() * (1 / 0.5 - m2e)
     assert info["wheel_motor_energy_j"][0, 0] == pytest.approx(expected, rel=1e-6)
-    assert expected / dt == pytest.approx(U * omega0 / 2 * (1 / 0.5 - m2e), rel=0.05)  # ~ u |Omega| / (2 eta)
+    # ~ u |Omega| / (2 eta) on the fast wheel
+    assert expected / dt == pytest.approx(U * frac[2] * omega0 / 2 * (1 / 0.5 - m2e), rel=0.05)
+
+
+def test_the_holding_torque_fraction_rises_over_the_saturation_band():
+    low, band = np.array([0.89, 0.885, 0.755]), np.array([3300.0, 3800.0]) * 2 * np.pi / 60
+    rpm = np.array([0.0, 3000.0, 3300.0, 3550.0, 3800.0, 5000.0]) * 2 * np.pi / 60
+    f = limit_cycle_torque_fraction(low[:, None], rpm, band)
+    np.testing.assert_allclose(f[:, :3], low[:, None] * np.ones(3), rtol=1e-15)
+    np.testing.assert_allclose(f[:, 3], (low + 1) / 2, rtol=1e-12)  # the band's middle
+    np.testing.assert_array_equal(f[:, 4:], 1.0)
+    # a zero-width band is a step at its edge
+    step = limit_cycle_torque_fraction(0.8, np.array([99.0, 100.0, 101.0]), np.array([100.0, 100.0]))
+    np.testing.assert_array_equal(step, [0.8, 0.8, 1.0])
+
+
+# Basilisk 2.12.1, the paper's spacecraft holding its boresight for 600 s from the wheel speeds given
+# (scripts/bsk_hold_power.py): ReactionWheelPower's mean electrical power without the base load [W]
+BASILISK_HOLD_W = [((1000.0, -700.0, 400.0), 36.9), ((-853.0, 429.0, -1069.0), 39.9), ((-983.0, -2098.0, -298.0), 60.5),
+                   ((-2496.0, 1996.0, 1723.0), 127.4), ((2610.0, 1895.0, -2984.0), 152.2),
+                   ((3000.0, -3000.0, 3000.0), 187.3)]  # fmt: skip
+
+
+@pytest.mark.parametrize("rpm, basilisk_w", BASILISK_HOLD_W)
+def test_holding_power_from_given_wheel_speeds_matches_basilisk(rpm, basilisk_w):
+    env = _env()
+    charge = _settle_sun_pointing(env)
+    c = env.attitude_dcm[0, 0]
+    omega = np.array(rpm) * 2 * np.pi / 60
+    env._h[:, 0, 0] = c.T @ (J * omega)  # body wheel momentum -> inertial, no disturbance
+    env._torque[:, 0, 0] = 0.0
+    env._wheel_ref[:, 0, 0] = omega
+    _, _, _, _, info = env.step(np.array([[charge]]))
+    watts = info["wheel_motor_energy_j"][0, 0] / float(info["step_duration_s"][0])
+    # within 5 % of Basilisk from 1200 to 5200 rpm (0.97-1.03; u_max at every speed was 1.00-1.24 here)
+    assert watts == pytest.approx(basilisk_w, rel=0.05)
 
 
 def test_momentum_transfer_time_follows_each_wheels_whole_excursion():

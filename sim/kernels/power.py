@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from sim.kernels.pointing import NADIR, SUN, boresight, vec_at
-from sim.kernels.slew import activity, dither, electrical, kinetic
+from sim.kernels.slew import activity, dither, electrical, hold_fraction, kinetic
 from sim.kernels.tasking import DESATURATE
 
 
@@ -68,21 +68,32 @@ def apply_torques(h, torque, dt, alive, task_kind, desat_torque):
 
 
 @njit(cache=True, error_model="numpy")
-def tracking_energy(att_settled, h, wheel_ref, dt, jw, hold_u, hold_a, e2m, m2e, out):
+def tracking_energy(att_settled, h, wheel_ref, dt, jw, hold_u, hold_a, hold_low, hold_band, e2m, m2e, out):
     """Motor energy [J] (B, N) into ``out`` of moving the settled wheel speeds from ``wheel_ref`` (3, B, N)
     to those of the pointing now (H in ``att_settled`` over J_s) under the holding limit cycle (torque
-    ``hold_u``, swing ``hold_a`` (N, 3)) over dt (B,) [s]; ``wheel_ref`` becomes the settled speeds."""
+    limit ``hold_u``, swing ``hold_a`` (N, 3); its mean |u| the fraction :func:`hold_fraction` of the limit,
+    ``hold_low`` (N, 3) below the band ``hold_band`` (N, 2) [rad/s] of the wheel-speed norm, at the
+    step's mean speeds) over dt (B,) [s]; ``wheel_ref`` becomes the settled speeds."""
     b, n = out.shape
     for e in range(b):
         for i in range(n):
             g0, g1, g2 = h[0, e, i], h[1, e, i], h[2, e, i]
+            c = att_settled[:, :, e, i]
+            w_set0 = (c[0, 0] * g0 + c[0, 1] * g1 + c[0, 2] * g2) / jw[i]
+            w_set1 = (c[1, 0] * g0 + c[1, 1] * g1 + c[1, 2] * g2) / jw[i]
+            w_set2 = (c[2, 0] * g0 + c[2, 1] * g1 + c[2, 2] * g2) / jw[i]
+            m0, m1, m2 = (
+                0.5 * (wheel_ref[0, e, i] + w_set0),
+                0.5 * (wheel_ref[1, e, i] + w_set1),
+                0.5 * (wheel_ref[2, e, i] + w_set2),
+            )
+            speed = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2)  # the wheel-speed vector's norm over the step
             act_sum, d_sum = 0.0, 0.0
             for r in range(3):
-                w_set = (
-                    att_settled[r, 0, e, i] * g0 + att_settled[r, 1, e, i] * g1 + att_settled[r, 2, e, i] * g2
-                ) / jw[i]
+                w_set = w_set0 if r == 0 else (w_set1 if r == 1 else w_set2)
                 w_ref = wheel_ref[r, e, i]
-                held = dither(0.5 * (w_ref + w_set), hold_u[i, r], hold_a[i, r], dt[e])
+                torque = hold_u[i, r] * hold_fraction(hold_low[i, r], speed, hold_band[i, 0], hold_band[i, 1])
+                held = dither(0.5 * (w_ref + w_set), torque, hold_a[i, r], dt[e])
                 d = kinetic(w_set, jw[i]) - kinetic(w_ref, jw[i])
                 moved = activity(d, held)
                 act_sum = moved if r == 0 else act_sum + moved

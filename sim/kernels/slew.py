@@ -96,6 +96,15 @@ def dither(omega, torque, amplitude, duration):
 
 
 @njit(cache=True, error_model="numpy")
+def hold_fraction(low, speed_norm, band_lo, band_hi):
+    """The holding limit cycle's mean |u| as a fraction of its torque limit: ``low`` while the wheel-speed
+    vector's norm ``speed_norm`` [rad/s] is below ``band_lo``, 1 from ``band_hi`` on, linear between
+    (:func:`sim.attitude_control.limit_cycle_torque_fraction`)."""
+    rise = (speed_norm - band_lo) / np.maximum(band_hi - band_lo, 1e-300)
+    return low + (1.0 - low) * np.minimum(np.maximum(rise, 0.0), 1.0)
+
+
+@njit(cache=True, error_model="numpy")
 def activity(d, dither_j):
     """Kinetic energy [J] a wheel moves both ways in a stretch of net change ``d`` [J] under a limit cycle
     of activity ``dither_j`` [J]: max(dither, |dKE|) (:func:`sim.wheel_power.wheel_energy_j`)."""
@@ -170,6 +179,12 @@ def kinetic_ufunc(omega, spin_inertia):
 def dither_ufunc(omega, torque, amplitude, duration):
     """:func:`dither` elementwise (:func:`sim.wheel_power.dither_activity_j`)."""
     return dither(omega, torque, amplitude, duration)
+
+
+@vectorize(_F4, cache=True)
+def hold_fraction_ufunc(low, speed_norm, band_lo, band_hi):
+    """:func:`hold_fraction` elementwise (:func:`sim.attitude_control.limit_cycle_torque_fraction`)."""
+    return hold_fraction(low, speed_norm, band_lo, band_hi)
 
 
 @vectorize(["float64(float64, float64)"], cache=True)
