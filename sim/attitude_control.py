@@ -11,7 +11,7 @@ holds from 44 sets of wheel speeds): the mean applied |u| is a fraction of the 0
 depends on the momentum the wheels store as a whole: ~0.89 / 0.89 / 0.76 of it on the three body
 axes while the wheel-speed vector's norm |Omega| is below ~3300 rpm (the cycle then spends part of
 each period off the limit), the full limit from ~3800 rpm (:func:`limit_cycle_torque_fraction`,
-linear between; the gyroscopic coupling of fast wheels keeps the relay saturated).
+linear between).
 
 The cycle alternates ±u_max with the period of the linear loop's oscillation,
 T = 2 pi dt / acos(1 / (2 sqrt g)) (the angle of the complex roots), so each wheel's speed swings
