@@ -163,6 +163,16 @@ def test_eclipse_bounds_inside_an_eclipse_uses_the_past_start():
     assert eclipse_bounds([300.0, 6000.0], [2000.0, 8000.0], 6000.0, 8000.0, 2500.0) == (6000.0, 8000.0)
 
 
+def test_eclipse_bounds_of_an_eclipse_on_at_the_start_and_of_none():
+    # in shadow from before t = 0: no recorded start; the next eclipse (6000-7900 s) lasts 1900 s
+    assert eclipse_bounds([6000.0], [1500.0, 7900.0], 6000.0, 1500.0, 100.0) == (-400.0, 1500.0)
+    # a start that would fall after t is t itself; an unknown duration gives t
+    assert eclipse_bounds([6000.0], [1500.0, 7000.0], 6000.0, 1500.0, 100.0) == (100.0, 1500.0)
+    assert eclipse_bounds([6000.0], [1500.0], 6000.0, 1500.0, 100.0) == (100.0, 1500.0)
+    # BSK-RL's "no transition found" (1.0, 1.0): no eclipse ahead, as a sun-lit plane of the walker has it
+    assert eclipse_bounds([], [], 1.0, 1.0, 56.0) == (math.inf, math.inf)
+
+
 def test_episode_draw_from_sim_and_spice_epoch():
     from ground.crosscheck.bsk_env import EpisodeDraw, spice_utc, target_index
     from sim.core import VectorConstellation

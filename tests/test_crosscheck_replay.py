@@ -46,8 +46,9 @@ def test_summary_gives_failures_lowest_charge_and_the_battery_gap():
     kinds = [[0, 3], [0, 0], [2, 0], [0, 1]]  # per step: capture, downlink, desaturate, charge (TASKS)
     ours = _record([0, 20, 40, 90, 120], [[10, 10], [9, 10], [8, 9], [7, 8], [6, 8]], (120.0, np.nan), kinds)
     ours["energy_j"] = {"wheel_motor": np.array([7200.0, 0.0])}
+    ours.update({"return": 12.5, "unique_captures": 20})
     bsk = _record([0, 20, 41, 60, 120], [[10, 10], [9.5, 10], [8.5, 9], [8, 8.5], [7, 8]])
-    bsk.update(captures=5, unlisted=2)
+    bsk.update(captures=5, unlisted=2, **{"return": 11.0, "unique_captures": 18})
     out = replay.summarize(ours, bsk, "cluster-random", 3, "bundle:b")
     s = out["summary"]
     assert s["steps"] == {"ours": 4, "bsk": 4}
@@ -61,5 +62,10 @@ def test_summary_gives_failures_lowest_charge_and_the_battery_gap():
     assert s["task_time_share"]["ours"][1] == {"capture": 0.583, "downlink": 0.25, "desaturate": 0.0, "charge": 0.167}
     assert s["ours_energy_wh"] == {"wheel_motor": [2.0, 0.0]}
     assert len(out["series"]["grid_t"]) == 13  # 0..120 s every 10 s
+    assert s["return"] == {"ours": 12.5, "bsk": 11.0} and s["unique_captures"] == {"ours": 20, "bsk": 18}
     table = replay.replay_markdown([out])
     assert "| cluster-random | bundle:b | 3 | 4 / 4 | 5 / 2 | 120 - / - - | 6.0 8.0 / 7.0 8.0 |" in table
+    assert table.rstrip().endswith("| 12.5 (20) / 11.0 (18) |")
+    # a summary written before returns were recorded renders them as '-'
+    del s["return"], s["unique_captures"]
+    assert replay.replay_markdown([out]).rstrip().endswith("| - / - |")

@@ -15,7 +15,8 @@ target_*                 the next K opportunities of type ``target`` that pass t
 station_open/close_s     the current-or-next ground-station window, overlapping station
                          windows merged (as our simulator does)
 eclipse_start/end_s      ``trajectory.next_eclipse`` (BSK-RL's 30 s-sampled eclipse list);
-                         inside an eclipse the start is the one that began it
+                         inside an eclipse the start is the one that began it; none
+                         found (BSK-RL: start = end): inf, inf
 mission_time_s           ``simulator.sim_time``; duration ``env.time_limit``
 =======================  ==============================================================
 
@@ -58,15 +59,25 @@ def merged_next_window(windows: list[tuple[float, float]], t: float) -> tuple[fl
 def eclipse_bounds(
     starts: list[float], ends: list[float], next_start: float, next_end: float, t: float
 ) -> tuple[float, float]:
-    """(start, end) of the current-or-next eclipse from BSK-RL's transition lists.
+    """(start, end) of the current-or-next eclipse [s] from BSK-RL's transition lists.
 
     BSK-RL's ``next_eclipse`` returns the next start and the next end, which belong to
     different eclipses while the satellite is in shadow (end < start): then the start is
-    the last one at or before t.
+    the last one at or before t. An eclipse that was already on when the trajectory began has
+    no recorded start: it is the current end less the next eclipse's duration (the shadow's
+    length changes by seconds per orbit). Where BSK-RL finds no transition in its search it
+    returns the same time for both (``(1.0, 1.0)``): no eclipse ahead, ``(inf, inf)`` as the
+    telemetry contract has it (``interfaces.telemetry``).
     """
+    if next_start == next_end:
+        return np.inf, np.inf
     if next_end < next_start:
         past = [s for s in starts if s <= t]
-        return (max(past) if past else t), next_end
+        if past:
+            return max(past), next_end
+        following = [e for e in ends if e > next_start]
+        duration = (min(following) - next_start) if following else 0.0
+        return min(next_end - duration, t), next_end
     return next_start, next_end
 
 

@@ -33,7 +33,8 @@ WH = 3600.0
 def _ours(cfg, seed: int, bundle: Path) -> dict:
     """Our episode under the bundle's policy: per step end time, the actions, the captures' target ids
     and every satellite's battery [J], storage [bit], wheel speeds [rad/s]; failure times; the energy
-    [J] each satellite took in (solar), spent (loads and wheels) and spent on its wheels' motors."""
+    [J] each satellite took in (solar), spent (loads and wheels) and spent on its wheels' motors; the
+    episode's team return and unique captures."""
     from ground.crosscheck.transfer import make_factory
     from sim.core import VectorConstellation
 
@@ -41,19 +42,22 @@ def _ours(cfg, seed: int, bundle: Path) -> dict:
     policy = make_factory("bundle", seed=seed, bundle=bundle)(env)
     rec: dict[str, list] = {"t": [0.0], "battery": [env.battery_j[0].copy()], "storage": [env.storage_bits[0].copy()]}
     rec["wheels"] = [env.wheel_speed[0].copy()]
-    actions, targets, kinds = [], [], []
+    actions, targets, kinds, observations = [], [], [], []
     failed_at = np.full(env.n, np.nan)
     energy = {"solar_in": np.zeros(env.n), "out": np.zeros(env.n), "wheel_motor": np.zeros(env.n)}
     k = env.k
+    total = 0.0
     while True:
         obs, mask = env._observe_and_mask()
         act = np.asarray(policy(obs[0], mask[0]), dtype=np.int64).reshape(env.n)
+        observations.append(np.asarray(obs[0], dtype=np.float64).copy())
         targets.append([int(env.up_tgt[0, i, a]) if a < k else -1 for i, a in enumerate(act)])
         kinds.append(
             [task_kind(int(a), k) if live else TASKS.index("charge") for a, live in zip(act, env.alive[0], strict=True)]
         )
         actions.append(act.tolist())
-        _, _, term, trunc, info = env.step(act[None])
+        _, reward, term, trunc, info = env.step(act[None])
+        total += float(reward[0])
         rec["t"].append(float(env.t[0]))
         rec["battery"].append(env.battery_j[0].copy())
         rec["storage"].append(env.storage_bits[0].copy())
@@ -67,7 +71,7 @@ def _ours(cfg, seed: int, bundle: Path) -> dict:
     out = {key: np.array(v, dtype=np.float64) for key, v in rec.items()}
     return {
         **out, "actions": actions, "targets": targets, "kinds": kinds, "failed_at": failed_at, "energy_j": energy,
-        "env": env,
+        "env": env, "return": total, "unique_captures": int(env.imaged_any[0].sum()), "obs": np.array(observations),
     }  # fmt: skip
 
 
@@ -115,13 +119,16 @@ def decision_at(starts: np.ndarray, t: float) -> int:
     return max(int(np.searchsorted(starts, t + 1e-6, side="right")) - 1, 0)
 
 
-def _bsk(bsk, k: int, ours: dict, charge: int) -> dict:
+def _bsk(bsk, k: int, ours: dict, charge: int, spec) -> dict:
     """BSK-RL's episode under our episode's decisions, by time: at each of its steps it is sent the decision
     our episode had in force then (a capture as the slot listing the same target; charging where BSK-RL
     does not list it, imaged already or its window closed, the target in the same slot), until our episode's end."""
-    from ground.crosscheck.adapter import satellite_telemetry
+    from ground.crosscheck.adapter import satellite_telemetry, stack_telemetry
+    from interfaces.observation import encode
 
     env, sats = bsk.env, bsk.satellites
+    obs_t: list[float] = []
+    observations: list[np.ndarray] = []
     starts, t_end = ours["t"][:-1], float(ours["t"][-1])
     rec: dict[str, list] = {"t": [], "battery": [], "storage": [], "wheels": []}
 
@@ -134,9 +141,12 @@ def _bsk(bsk, k: int, ours: dict, charge: int) -> dict:
     snap()
     failed_at = np.full(len(sats), np.nan)
     captures = unlisted = 0
+    total = 0.0
     sent_kinds: list[list[int]] = []
     while rec["t"][-1] < t_end - 1e-6:
         j = decision_at(starts, rec["t"][-1])
+        obs_t.append(rec["t"][-1])
+        observations.append(encode(stack_telemetry([satellite_telemetry(s, env, k) for s in sats]), spec))
         sent = {}
         for i, s in enumerate(sats):
             if s.name not in env.agents:
@@ -152,17 +162,40 @@ def _bsk(bsk, k: int, ours: dict, charge: int) -> dict:
                 a = slot if slot >= 0 else fallback_slot(a, listed, charge)
             sent[s.name] = int(a)
         sent_kinds.append([task_kind(sent.get(s.name, charge), k) for s in sats])
-        _, _, term, trunc, _ = env.step(sent)
+        _, reward, term, trunc, _ = env.step(sent)
+        total += float(sum(reward.values()))
         snap()
         alive = np.array([s.is_alive() for s in sats])
         failed_at = np.where(np.isnan(failed_at) & ~alive, rec["t"][-1], failed_at)
         if any(term.values()) or any(trunc.values()) or not env.agents:
             break
     out = {key: np.array(v, dtype=np.float64) for key, v in rec.items()}
-    return {**out, "failed_at": failed_at, "captures": captures, "unlisted": unlisted, "kinds": sent_kinds}
+    return {
+        **out, "failed_at": failed_at, "captures": captures, "unlisted": unlisted, "kinds": sent_kinds,
+        "return": total, "unique_captures": len(env.rewarder.data.imaged), "obs_t": np.array(obs_t),
+        "obs": np.array(observations),
+    }  # fmt: skip
 
 
-def summarize(ours: dict, bsk: dict, scenario: str, seed: int, policy: str) -> dict:
+def observation_gap(ours: dict, bsk: dict, fields: tuple[str, ...], top: int = 8, tol_s: float = 0.5) -> dict:
+    """What each policy saw where both simulators decide at the same time: BSK-RL decisions within
+    ``tol_s`` [s] of one of ours; per observation field the mean |ours - BSK-RL| over those decisions and
+    the satellites, the ``top`` largest (field, gap) pairs. Empty where either side has no observations."""
+    if "obs" not in ours or "obs" not in bsk or not len(bsk["obs"]):
+        return {"matched_decisions": 0, "largest": []}
+    starts = np.asarray(ours["t"][: len(ours["obs"])], dtype=np.float64)
+    pick = np.clip(np.searchsorted(starts, bsk["obs_t"]), 0, len(starts) - 1)
+    prev = np.clip(pick - 1, 0, len(starts) - 1)
+    pick = np.where(np.abs(starts[prev] - bsk["obs_t"]) < np.abs(starts[pick] - bsk["obs_t"]), prev, pick)
+    hit = np.abs(starts[pick] - bsk["obs_t"]) <= tol_s
+    if not hit.any():
+        return {"matched_decisions": 0, "largest": []}
+    gap = np.abs(ours["obs"][pick[hit]] - bsk["obs"][hit]).mean(axis=(0, 1))
+    order = np.argsort(-gap)[:top]
+    return {"matched_decisions": int(hit.sum()), "largest": [[fields[i], round(float(gap[i]), 4)] for i in order]}
+
+
+def summarize(ours: dict, bsk: dict, scenario: str, seed: int, policy: str, fields: tuple[str, ...] = ()) -> dict:
     """The replay's comparison (pure: records in, summary and series out)."""
     t_end = min(ours["t"][-1], bsk["t"][-1])
     grid = np.arange(0.0, t_end + 1e-9, 10.0)
@@ -185,6 +218,12 @@ def summarize(ours: dict, bsk: dict, scenario: str, seed: int, policy: str) -> d
         "steps": {"ours": len(ours["t"]) - 1, "bsk": len(bsk["t"]) - 1},
         "task_time_share": {"ours": time_shares(ours["t"], ours["kinds"]), "bsk": time_shares(bsk["t"], bsk["kinds"])},
         "captures_sent": int(bsk["captures"]),
+        # the team's return and unique images of the same schedule in each (BSK-RL's cut at our episode's end)
+        "return": {
+            "ours": round(float(ours.get("return", np.nan)), 2),
+            "bsk": round(float(bsk.get("return", np.nan)), 2),
+        },
+        "unique_captures": {"ours": ours.get("unique_captures"), "bsk": bsk.get("unique_captures")},
         "ours_energy_wh": {key: (v / WH).round(1).tolist() for key, v in ours.get("energy_j", {}).items()},
         "captures_not_listed_in_bsk": int(bsk["unlisted"]),
         "failed_at_s": {"ours": times(ours["failed_at"]), "bsk": times(bsk["failed_at"])},
@@ -199,6 +238,7 @@ def summarize(ours: dict, bsk: dict, scenario: str, seed: int, policy: str) -> d
         },
         "storage_gap_mbit_max_abs": np.abs(sto_o - sto_b).max(0).round(1).tolist(),
         "wheel_speed_gap_rpm_max_abs": np.abs(w_o - w_b).reshape(len(grid), n, 3).max((0, 2)).round(0).tolist(),
+        "observation_gap": observation_gap(ours, bsk, fields) if fields else {"matched_decisions": 0, "largest": []},
     }
     dec = max(1, len(grid) // 400)
     series = {
@@ -213,6 +253,7 @@ def run_replay(scenario: str, bundle: Path, seed: int = 0) -> dict:
     """Our episode ``seed`` of ``scenario`` under ``bundle``'s policy, replayed in BSK-RL: :func:`summarize`."""
     from ground.crosscheck.bsk_env import EpisodeDraw, build_env
     from interfaces.actions import Action
+    from interfaces.observation import get_spec
     from sim.scenarios import get_scenario
 
     cfg = get_scenario(scenario)
@@ -222,8 +263,15 @@ def run_replay(scenario: str, bundle: Path, seed: int = 0) -> dict:
     bsk = build_env(cfg, fresh.orbits_j2000)
     bsk.reset(EpisodeDraw.from_sim(fresh, 0, seed=seed))
     charge = Action.CHARGE.index(cfg.k)
-    theirs = _bsk(bsk, cfg.k, ours, charge)
-    return summarize(ours, theirs, cfg.name, seed, f"bundle:{Path(bundle).name}")
+    spec = get_spec(cfg.observation, cfg.k)
+    theirs = _bsk(bsk, cfg.k, ours, charge, spec)
+    return summarize(ours, theirs, cfg.name, seed, f"bundle:{Path(bundle).name}", spec.fields)
+
+
+def _score(summary: dict, side: str) -> str:
+    """``return (unique images)`` of one side of a summary; ``-`` where the summary predates them."""
+    ret, unique = summary.get("return", {}).get(side), summary.get("unique_captures", {}).get(side)
+    return "-" if ret is None else f"{ret:.1f} ({unique})"
 
 
 def replay_markdown(results: list[dict]) -> str:
@@ -234,11 +282,12 @@ def replay_markdown(results: list[dict]) -> str:
         "Generated by `eomarl crosscheck replay` (docs/fidelity.md): our episode under the policy, its decisions "
         "sent to BSK-RL in the same episode by time (each BSK-RL step gets the one in force in ours then). "
         "Battery gap: ours - BSK-RL, per satellite, on a 10 s "
-        "grid. Captures: those sent to BSK-RL, and how many targets it did not list (sent as the same slot's target).",
+        "grid. Captures: those sent to BSK-RL, and how many targets it did not list (sent as the same slot's target). "
+        "Return: the team's, of the same schedule in each (BSK-RL's cut at our episode's end).",
         "",
         "| scenario | policy | seed | steps ours / BSK | captures sent / unlisted | first failure [s] ours / BSK "
-        "| lowest battery [Wh] ours / BSK | battery gap mean / end [Wh] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| lowest battery [Wh] ours / BSK | battery gap mean / end [Wh] | return (unique images) ours / BSK |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         s = r["summary"]
@@ -253,7 +302,7 @@ def replay_markdown(results: list[dict]) -> str:
             f"| {per_sat(s['failed_at_s']['ours'], '{:.0f}')} / {per_sat(s['failed_at_s']['bsk'], '{:.0f}')} "
             f"| {per_sat(s['lowest_battery_wh']['ours'])} / {per_sat(s['lowest_battery_wh']['bsk'])} "
             f"| {per_sat(gap['mean'], '{:+.1f}')} / {per_sat(gap['at_end'], '{:+.1f}')} "
-            f"|"
+            f"| {_score(s, 'ours')} / {_score(s, 'bsk')} |"
         )
     return "\n".join(lines) + "\n"
 
