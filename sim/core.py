@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from interfaces.observation import get_spec
+from interfaces.time_features import TIME_HIGH
 from sim.access import eclipse_windows, pack_windows, point_windows
 from sim.attitude import NADIR
 from sim.config import ScenarioConfig
@@ -112,15 +113,18 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
 
     # ------------------------------------------------------------------ set-up
     def _precompute_orbit_windows(self) -> None:
-        """Ground-station and eclipse windows depend only on the orbits: compute them once."""
+        """Ground-station and eclipse windows depend only on the orbits: compute them once.
+
+        They run past the episode's end by the observation's time horizon (``TIME_HIGH`` time scales),
+        so the next station pass or eclipse is observed as what it is (as BSK-RL's and the flight
+        runtime's predictions give it) even where it comes after the episode ends."""
         cfg, n = self.config, self.n
+        lookahead = self._duration + TIME_HIGH * self.spec.time_scale_s
         stations = station_unit_vectors(cfg)[None]
         lam_gs = central_angle_rad(self._radius[0], np.deg2rad(cfg.station_min_elevation_deg))
-        gs = point_windows(
-            self._params, stations, np.zeros(n, dtype=np.int64), float(np.cos(lam_gs)), 0.0, self._duration
-        )
+        gs = point_windows(self._params, stations, np.zeros(n, dtype=np.int64), float(np.cos(lam_gs)), 0.0, lookahead)
         self.gs_open, self.gs_close, _, _ = pack_windows(gs, n, sort_by="open", merge_overlaps=True)
-        ecl = eclipse_windows(self._params, self.jd0, 0.0, self._duration, frame=self.pole_frame)
+        ecl = eclipse_windows(self._params, self.jd0, 0.0, lookahead, frame=self.pole_frame)
         self.ecl_start, self.ecl_end, _, _ = pack_windows(ecl, n, sort_by="open")
         # both lists are disjoint and sorted, so "the current or next window" is a pointer per satellite
         self._gs = WindowList(self.gs_open, self.gs_close)

@@ -295,3 +295,26 @@ def test_window_pointers_match_a_scan_of_all_windows():
             want = _next_window(env.t, w_open, w_close)
             np.testing.assert_array_equal(got[0], want[0])
             np.testing.assert_array_equal(got[1], want[1])
+
+
+def test_the_next_eclipse_and_station_pass_after_the_episode_end_are_observed():
+    """Windows run past the episode by the observation horizon (2 time scales), so near the end the next
+    eclipse or pass is what it is, not 'none' (BSK-RL and the flight runtime predict past any episode)."""
+    from interfaces.time_features import TIME_HIGH
+    from sim.access import eclipse_windows
+
+    env = VectorConstellation(small("single", episode_duration_s=3000.0), num_envs=1, seed=0)
+    horizon = env._duration + TIME_HIGH * env.spec.time_scale_s
+    ecl = eclipse_windows(env._params, env.jd0, 0.0, horizon, frame=env.pole_frame)
+    assert (ecl.open_s > env._duration).any()  # a 500 km orbit has eclipses every ~95 min
+    starts = env.ecl_start[0][np.isfinite(env.ecl_start[0])]
+    np.testing.assert_array_equal(np.sort(starts), np.sort(ecl.open_s))
+    assert np.nanmax(np.where(np.isfinite(env.gs_open), env.gs_open, np.nan)) > env._duration
+    # at the last decision the observed next eclipse is the first one after now, wherever it falls
+    for _ in play(env, 60, seed=0):
+        if env.t[0] >= 2400.0:
+            break
+    tel = env.telemetry()
+    current_or_next = ecl.open_s[ecl.close_s > env.t[0]].min()
+    assert tel.eclipse_start_s[0, 0] == current_or_next
+    assert np.isfinite(tel.station_open_s[0, 0])

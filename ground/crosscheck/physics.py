@@ -81,7 +81,9 @@ def _our_windows(env) -> tuple[list, list, list]:
         ((int(r), BSK_STATIONS[int(p)][0]), o, c)
         for r, p, o, c in zip(gs.row, gs.point, gs.open_s, gs.close_s, strict=True)
     ]
-    ecl = [(i, s, e) for i in range(n) for s, e in zip(env.ecl_start[i], env.ecl_end[i], strict=True) if np.isfinite(s)]
+    ecl = [  # the env's list runs past the episode by the observation horizon: the run's span only
+        (i, s, e) for i in range(n) for s, e in zip(env.ecl_start[i], env.ecl_end[i], strict=True) if s < dur
+    ]
     return tw, sw, ecl
 
 
