@@ -190,7 +190,17 @@ def test_fast_wheels_slow_a_slew_to_the_saturated_steering_loop_time():
     assert fast.slew_dur[0, 0] == pytest.approx(ready * theta / (theta - tol) + sat.settle_time_s, rel=0.03)
 
 
-@pytest.mark.parametrize("field, value", [("rate_servo_gain_n_m_s", -1.0), ("control_step_s", 0.0)])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("rate_servo_gain_n_m_s", -1.0),
+        ("control_step_s", 0.0),
+        ("hold_saturation_rpm", (3800.0, 3300.0)),
+        ("hold_saturation_rpm", (-1.0, 3300.0)),
+        ("hold_torque_fraction_low", (1.2, 0.9, 0.8)),
+        ("hold_torque_fraction_low", (0.9, float("nan"), 0.8)),
+    ],
+)
 def test_impossible_controller_values_name_the_field(field, value):
     with pytest.raises(ConfigError, match=f"satellite.{field}"):
         validate_config({"satellite": {field: value}})
