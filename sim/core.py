@@ -116,8 +116,9 @@ class VectorConstellation(FramesMixin, TelemetryViewsMixin):
         """Ground-station and eclipse windows depend only on the orbits: compute them once.
 
         They run past the episode's end by the observation's time horizon (``TIME_HIGH`` time scales),
-        so the next station pass or eclipse is observed as what it is (as BSK-RL's and the flight
-        runtime's predictions give it) even where it comes after the episode ends."""
+        so the next station pass or eclipse is observed as what it is even where it comes after the
+        episode ends, as a flight computer's contact plan and ephemeris give it (BSK-RL predicts
+        eclipses past its time limit but not station passes: docs/fidelity.md)."""
         cfg, n = self.config, self.n
         lookahead = self._duration + TIME_HIGH * self.spec.time_scale_s
         stations = station_unit_vectors(cfg)[None]
