@@ -328,7 +328,14 @@ def test_flight_process_survives_a_flood_of_garbage_and_keeps_deciding_safely(tm
                 peer.poll(0.0)
         seq += 1
         valid[seq] = example_telemetry(5000.0)
-        assert peer.request(valid[seq], seq, timeout_s=5.0) is not None
+        # the loopback socket may drop a datagram while the runtime drains the flood: a ground segment
+        # resends a snapshot it got no command for, and the runtime answers a repeat with its last command
+        answered = None
+        for _ in range(3):
+            answered = peer.request(valid[seq], seq, timeout_s=3.0)
+            if answered is not None:
+                break
+        assert answered is not None, "no command for a valid snapshot after the flood (3 tries)"
         assert proc.poll() is None, "the flight process died"
         for cmd, _ in peer.commands:
             assert cmd.decision_seq in valid, f"a command for a decision never requested: {cmd}"
