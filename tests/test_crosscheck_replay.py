@@ -69,3 +69,14 @@ def test_summary_gives_failures_lowest_charge_and_the_battery_gap():
     # a summary written before returns were recorded renders them as '-'
     del s["return"], s["unique_captures"]
     assert replay.replay_markdown([out]).rstrip().endswith("| - / - |")
+
+
+def test_observation_gap_compares_decisions_taken_at_the_same_time():
+    ours = {"t": np.array([0.0, 10.0, 20.0, 30.0]), "obs": np.array([[[0.0, 1.0]], [[0.5, 1.0]], [[1.0, 1.0]]])}
+    # BSK-RL decides at 0.2 s (ours at 0), 15 s (none of ours within 0.5 s) and 20.4 s (ours at 20)
+    bsk = {"obs_t": np.array([0.2, 15.0, 20.4]), "obs": np.array([[[0.2, 1.0]], [[9.0, 9.0]], [[0.6, 1.1]]])}
+    gap = replay.observation_gap(ours, bsk, ("a", "b"))
+    assert gap["matched_decisions"] == 2
+    assert gap["largest"] == [["a", 0.3], ["b", 0.05]]  # mean of |0 - 0.2|, |1 - 0.6|; of 0, 0.1
+    assert replay.observation_gap(ours, bsk, ()) == {"matched_decisions": 0, "largest": []}
+    assert replay.observation_gap({"t": ours["t"]}, bsk, ("a", "b"))["matched_decisions"] == 0

@@ -12,7 +12,8 @@ or its window closed) is sent as a capture of the target in the same slot (or th
 charging where it lists none), so the task schedule and the reach of each slew stay those our policy
 chose, and counted. Each simulator's battery [Wh], stored data
 [Mbit] and wheel speeds [rpm] of every satellite are recorded at every step end and compared on a 10 s
-grid, with each satellite's lowest charge and first failure.
+grid, with each satellite's lowest charge and first failure; so are each side's team return and unique
+images, and, where both decide at the same time, the observation each policy saw, field by field.
 
 Needs ``bsk`` and ``bsk-rl``; ``eomarl crosscheck replay`` runs it.
 """
@@ -145,15 +146,16 @@ def _bsk(bsk, k: int, ours: dict, charge: int, spec) -> dict:
     sent_kinds: list[list[int]] = []
     while rec["t"][-1] < t_end - 1e-6:
         j = decision_at(starts, rec["t"][-1])
+        per_sat = [satellite_telemetry(s, env, k) for s in sats]
         obs_t.append(rec["t"][-1])
-        observations.append(encode(stack_telemetry([satellite_telemetry(s, env, k) for s in sats]), spec))
+        observations.append(encode(stack_telemetry(per_sat), spec))
         sent = {}
         for i, s in enumerate(sats):
             if s.name not in env.agents:
                 continue
             a = ours["actions"][j][i]
             if a < k:
-                listed = satellite_telemetry(s, env, k).target_id
+                listed = per_sat[i].target_id
                 slot = slot_of(ours["targets"][j][i], listed)
                 captures += 1
                 unlisted += slot < 0
@@ -180,16 +182,17 @@ def _bsk(bsk, k: int, ours: dict, charge: int, spec) -> dict:
 def observation_gap(ours: dict, bsk: dict, fields: tuple[str, ...], top: int = 8, tol_s: float = 0.5) -> dict:
     """What each policy saw where both simulators decide at the same time: BSK-RL decisions within
     ``tol_s`` [s] of one of ours; per observation field the mean |ours - BSK-RL| over those decisions and
-    the satellites, the ``top`` largest (field, gap) pairs. Empty where either side has no observations."""
-    if "obs" not in ours or "obs" not in bsk or not len(bsk["obs"]):
-        return {"matched_decisions": 0, "largest": []}
+    the satellites, the ``top`` largest (field, gap) pairs. Empty where either side (or ``fields``) has none."""
+    none = {"matched_decisions": 0, "largest": []}
+    if not fields or "obs" not in ours or "obs" not in bsk or not len(bsk["obs"]):
+        return none
     starts = np.asarray(ours["t"][: len(ours["obs"])], dtype=np.float64)
     pick = np.clip(np.searchsorted(starts, bsk["obs_t"]), 0, len(starts) - 1)
     prev = np.clip(pick - 1, 0, len(starts) - 1)
     pick = np.where(np.abs(starts[prev] - bsk["obs_t"]) < np.abs(starts[pick] - bsk["obs_t"]), prev, pick)
     hit = np.abs(starts[pick] - bsk["obs_t"]) <= tol_s
     if not hit.any():
-        return {"matched_decisions": 0, "largest": []}
+        return none
     gap = np.abs(ours["obs"][pick[hit]] - bsk["obs"][hit]).mean(axis=(0, 1))
     order = np.argsort(-gap)[:top]
     return {"matched_decisions": int(hit.sum()), "largest": [[fields[i], round(float(gap[i]), 4)] for i in order]}
@@ -238,7 +241,7 @@ def summarize(ours: dict, bsk: dict, scenario: str, seed: int, policy: str, fiel
         },
         "storage_gap_mbit_max_abs": np.abs(sto_o - sto_b).max(0).round(1).tolist(),
         "wheel_speed_gap_rpm_max_abs": np.abs(w_o - w_b).reshape(len(grid), n, 3).max((0, 2)).round(0).tolist(),
-        "observation_gap": observation_gap(ours, bsk, fields) if fields else {"matched_decisions": 0, "largest": []},
+        "observation_gap": observation_gap(ours, bsk, fields),
     }
     dec = max(1, len(grid) // 400)
     series = {
